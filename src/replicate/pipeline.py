@@ -1,0 +1,208 @@
+"""Run the notebooks in order with papermill, at one profile.
+
+    python -m replicate.pipeline --profile {smoke,default,paper} [--only 01 02 ...] [--from 03]
+
+The notebooks are ``notebooks/NN_*.ipynb``, run in their numeric order. Each gets ``profile``
+and every :class:`~replicate.profiles.Profile` field its ``parameters`` cell names, injected by
+papermill; the executed copy goes to ``runs/<profile>/``, its figures and its numbers
+(``<notebook>.json``) to ``figures/<profile>/``. After each notebook the numbers are merged into
+``figures/<profile>/results.json``, with each notebook's wall time under ``notebook_seconds``.
+
+A failing notebook stops the run with a message that names the notebook, the failing cell and
+the executed copy to open; the outputs of the notebooks before it are kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from replicate.paths import figures_dir, notebooks_dir, project_root, runs_dir
+from replicate.profiles import PROFILES, as_dict, get_profile
+from replicate.storage import atomic_write_json, read_json
+
+RESULTS_FILE = "results.json"
+
+
+class NotebookFailed(RuntimeError):
+    """A notebook raised; the message names it, the failing cell and the executed copy."""
+
+    def __init__(self, notebook: str, cell: str, error: str, executed: Path) -> None:
+        self.notebook, self.cell, self.error, self.executed = notebook, cell, error, executed
+        super().__init__(
+            f"notebook {notebook} failed in {cell}: {error}\n"
+            f"  open the executed copy to see the traceback: {executed}"
+        )
+
+
+@dataclass(frozen=True)
+class Notebook:
+    """A pipeline notebook: ``id`` is its two-digit prefix, ``stem`` its name without suffix."""
+
+    id: str
+    path: Path
+
+    @property
+    def stem(self) -> str:
+        return self.path.stem
+
+
+def discover_notebooks(root: Path | None = None) -> list[Notebook]:
+    """The ``NN_*.ipynb`` notebooks under ``notebooks/``, in numeric order."""
+    found = sorted(notebooks_dir(root).glob("[0-9][0-9]_*.ipynb"))
+    notebooks = [Notebook(p.name[:2], p) for p in found]
+    ids = [nb.id for nb in notebooks]
+    duplicated = sorted({i for i in ids if ids.count(i) > 1})
+    if duplicated:
+        raise ValueError(f"several notebooks share the number(s) {duplicated}")
+    return notebooks
+
+
+def select_notebooks(
+    notebooks: Sequence[Notebook], only: Sequence[str] | None = None, start: str | None = None
+) -> list[Notebook]:
+    """Filter by ``--only`` ids or from the ``--from`` id on; unknown ids raise ``ValueError``."""
+    ids = [nb.id for nb in notebooks]
+    wanted = [*(only or ()), *([start] if start else [])]
+    unknown = [i for i in wanted if i not in ids]
+    if unknown:
+        raise ValueError(f"unknown notebook id(s) {unknown}; available: {ids}")
+    if only:
+        return [nb for nb in notebooks if nb.id in set(only)]
+    if start:
+        return notebooks[ids.index(start) :]
+    return list(notebooks)
+
+
+def notebook_parameters(path: Path, profile_name: str) -> dict[str, Any]:
+    """``profile`` plus the profile fields that the notebook's ``parameters`` cell declares."""
+    import papermill
+
+    declared = papermill.inspect_notebook(str(path))
+    if "profile" not in declared:
+        raise ValueError(f"{path.name} has no `profile` in its parameters cell")
+    values = as_dict(get_profile(profile_name))
+    params: dict[str, Any] = {"profile": profile_name}
+    params.update({k: v for k, v in values.items() if k in declared and k != "name"})
+    return params
+
+
+@contextlib.contextmanager
+def _environment(**variables: str) -> Iterator[None]:
+    old = {k: os.environ.get(k) for k in variables}
+    os.environ.update(variables)
+    try:
+        yield
+    finally:
+        for key, value in old.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def execute_notebook(
+    notebook: Notebook, profile_name: str, root: Path, progress: bool = True
+) -> Path:
+    """Execute one notebook with papermill; returns the executed copy's path."""
+    import papermill
+
+    out = runs_dir(profile_name, root) / notebook.path.name
+    out.parent.mkdir(parents=True, exist_ok=True)
+    params = notebook_parameters(notebook.path, profile_name)
+    try:
+        with _environment(REPLICATE_ROOT=str(root)):
+            papermill.execute_notebook(
+                str(notebook.path),
+                str(out),
+                parameters=params,
+                cwd=str(notebook.path.parent),
+                kernel_name="python3",
+                progress_bar=progress,
+            )
+    except papermill.PapermillExecutionError as err:
+        cell = f"cell {err.exec_count} (index {err.cell_index})"
+        first_line = err.source.strip().splitlines()[0] if err.source.strip() else ""
+        if first_line:
+            cell += f", starting `{first_line[:80]}`"
+        raise NotebookFailed(notebook.stem, cell, f"{err.ename}: {err.evalue}", out) from None
+    return out
+
+
+def merge_results(profile_name: str, root: Path, seconds: dict[str, float]) -> Path:
+    """Merge ``figures/<profile>/<notebook>.json`` into ``results.json`` (keeps other entries)."""
+    folder = figures_dir(profile_name, root)
+    path = folder / RESULTS_FILE
+    merged: dict[str, Any] = {}
+    if path.exists():
+        try:
+            merged = read_json(path)
+        except ValueError:
+            merged = {}  # a corrupt merge is rebuilt from the per-notebook files below
+    merged["profile"] = profile_name
+    merged.setdefault("notebook_seconds", {}).update(seconds)
+    for per_notebook in sorted(folder.glob("[0-9][0-9]_*.json")):
+        merged[per_notebook.stem] = read_json(per_notebook)
+    return atomic_write_json(path, merged)
+
+
+def run_pipeline(
+    profile_name: str,
+    only: Sequence[str] | None = None,
+    start: str | None = None,
+    root: Path | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] = print,
+) -> Path:
+    """Run the selected notebooks in order at ``profile_name``; returns ``results.json``'s path.
+
+    Raises :class:`NotebookFailed` at the first failing notebook (earlier outputs are kept).
+    """
+    get_profile(profile_name)  # validate before anything runs
+    root = (root or project_root()).resolve()
+    notebooks = select_notebooks(discover_notebooks(root), only, start)
+    if not notebooks:
+        raise ValueError(f"no notebooks to run under {notebooks_dir(root)}")
+    results = figures_dir(profile_name, root) / RESULTS_FILE
+    for nb in notebooks:
+        log(f"[{profile_name}] running {nb.path.name}")
+        t0 = time.perf_counter()
+        executed = execute_notebook(nb, profile_name, root, progress=progress)
+        seconds = time.perf_counter() - t0
+        results = merge_results(profile_name, root, {nb.stem: round(seconds, 2)})
+        log(f"[{profile_name}] {nb.stem} done in {seconds:.1f} s -> {executed}")
+    log(
+        f"\nExecuted notebooks: {runs_dir(profile_name, root)}\n"
+        f"Figures:            {figures_dir(profile_name, root)}\n"
+        f"Results:            {results}"
+    )
+    return results
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m replicate.pipeline", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument("--profile", choices=sorted(PROFILES), default="default")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--only", nargs="+", metavar="NN", help="run only these notebooks")
+    group.add_argument("--from", dest="start", metavar="NN", help="run from this notebook on")
+    parser.add_argument("--no-progress", action="store_true", help="hide papermill's bars")
+    args = parser.parse_args(argv)
+    try:
+        run_pipeline(args.profile, args.only, args.start, progress=not args.no_progress)
+    except (NotebookFailed, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,183 @@
+"""Figures shared by the notebooks (Figs. 3 and 4 of the paper), saved atomically as PNG.
+
+Maps are drawn top-down as the robot sees them: x (axis 0, forward) points up, y (axis 1, left)
+points left. Plotting holds no algorithm: every value drawn comes from the kernels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
+
+from replicate.foot import FootShape
+from replicate.storage import atomic_write
+from replicate.terrain import grid
+
+FOOT_COLOURS = {"ball": "tab:red", "flat": "tab:blue", "soft": "tab:green"}
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
+    """Save ``fig`` as PNG at ``path`` atomically (same figure, same bytes)."""
+    return atomic_write(
+        path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
+    )
+
+
+def _map_extent(shape: tuple[int, int], resolution: float) -> list[float]:
+    x, y = grid(shape, resolution)
+    h = resolution / 2
+    return [y[0, 0] - h, y[0, -1] + h, x[0, 0] - h, x[-1, 0] + h]
+
+
+def _top_down(
+    ax: plt.Axes, image: np.ndarray, resolution: float, **kwargs
+) -> plt.cm.ScalarMappable:
+    im = ax.imshow(image, origin="lower", extent=_map_extent(image.shape, resolution), **kwargs)
+    ax.invert_xaxis()  # y points left
+    ax.set_xlabel("y [m] (left)")
+    ax.set_ylabel("x [m] (forward)")
+    return im
+
+
+def _cell_position(index: tuple[int, int], shape: tuple[int, int], resolution: float):
+    x, y = grid(shape, resolution)
+    return x[index], y[index]
+
+
+def _footprint_patch(
+    index: tuple[int, int], shape: tuple[int, int], foot: FootShape, resolution: float, colour: str
+) -> Rectangle:
+    """The footprint's cells around candidate ``index`` as a rectangle in plot coordinates."""
+    (bx, ax_), (by, ay) = foot.footprint_window(resolution)
+    x, y = _cell_position(index, shape, resolution)
+    h = resolution / 2
+    x0, x1 = x - bx * resolution - h, x + ax_ * resolution + h
+    y0, y1 = y - by * resolution - h, y + ay * resolution + h
+    return Rectangle((y0, x0), y1 - y0, x1 - x0, fill=False, edgecolor=colour, linewidth=1.5)
+
+
+def plot_soles(feet: Mapping[str, FootShape], resolution: float = 0.02) -> Figure:
+    """Fig. 3: each sole ``h_p(x, y)`` over its ``L x W`` footprint, to scale in x and y.
+
+    Top row: the sole as a surface (height exaggerated, axes in metres); bottom row: contours of
+    the sole over the footprint, with the map cells the footprint covers.
+    """
+    fig = plt.figure(figsize=(4.2 * len(feet), 6.5))
+    for k, (name, foot) in enumerate(feet.items()):
+        x = np.linspace(-foot.length / 2, foot.length / 2, 41)
+        y = np.linspace(-foot.width / 2, foot.width / 2, 15)
+        gx, gy = np.meshgrid(x, y, indexing="ij")
+        h = foot.sole_height(gx, gy)
+        ax3 = fig.add_subplot(2, len(feet), k + 1, projection="3d")
+        ax3.plot_surface(gx, gy, h, cmap="viridis", linewidth=0, antialiased=True)
+        ax3.set_box_aspect((foot.length, foot.width, 0.04))
+        ax3.set_zlim(-0.016, 0.016)
+        ax3.set_title(f"{name}: $C_p$ = {foot.cp:+.1f}, $C_r$ = {foot.cr:+.1f}")
+        ax3.set_xlabel("x [m]")
+        ax3.set_ylabel("y [m]")
+        ax3.set_zlabel("$h_p$ [m]")
+        ax3.view_init(elev=25, azim=-60)
+        ax2 = fig.add_subplot(2, len(feet), len(feet) + k + 1)
+        levels = np.linspace(-0.016, 0.016, 17)
+        cs = ax2.contourf(gy, gx, h, levels=levels, cmap="viridis", extend="both")
+        cx, cy = foot.footprint_offsets(resolution)
+        ax2.scatter(*np.meshgrid(cy, cx), s=8, c="k", label="map cells under the foot")
+        ax2.set_aspect("equal")
+        ax2.invert_xaxis()
+        ax2.set_xlabel("y [m]")
+        ax2.set_ylabel("x [m]")
+        if k == len(feet) - 1:
+            fig.colorbar(cs, ax=ax2, label="$h_p$ [m]")
+        if k == 0:
+            ax2.legend(loc="lower left", fontsize=7)
+    fig.suptitle(
+        f"Fig. 3: foot soles $h_p = C_p x^2 + C_r y^2$ over "
+        f"L x W = {next(iter(feet.values())).length} x {next(iter(feet.values())).width} m"
+    )
+    fig.tight_layout()
+    return fig
+
+
+def plot_design_space(
+    training: Sequence[FootShape], unseen: Sequence[FootShape], presets: Mapping[str, FootShape]
+) -> Figure:
+    """The (C_p, C_r) design space: 13 training feet, 12 unseen feet, the three presets."""
+    fig, ax = plt.subplots(figsize=(4.5, 4.2))
+    ax.scatter([f.cp for f in training], [f.cr for f in training], s=60, c="k", label="training")
+    ax.scatter(
+        [f.cp for f in unseen],
+        [f.cr for f in unseen],
+        s=60,
+        facecolors="none",
+        edgecolors="k",
+        label="unseen (test only)",
+    )
+    for name, foot in presets.items():
+        ax.scatter(
+            foot.cp,
+            foot.cr,
+            s=200,
+            facecolors="none",
+            edgecolors=FOOT_COLOURS.get(name, "tab:gray"),
+            linewidths=2,
+        )
+        ax.annotate(name, (foot.cp, foot.cr), textcoords="offset points", xytext=(8, 8))
+    ax.set_xlabel("$C_p$ [1/m] (pitch curvature)")
+    ax.set_ylabel("$C_r$ [1/m] (roll curvature)")
+    ax.set_aspect("equal")
+    ax.set_xlim(-3, 3)
+    ax.set_ylim(-3, 3)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left", fontsize=8)
+    ax.set_title("Foot design space")
+    fig.tight_layout()
+    return fig
+
+
+def plot_cost_maps(
+    elevation: np.ndarray,
+    feet: Mapping[str, FootShape],
+    costs: Mapping[str, np.ndarray],
+    choices: Mapping[str, tuple[int, int]],
+    nominal: tuple[int, int],
+    resolution: float = 0.02,
+) -> Figure:
+    """Fig. 4: (a) the patch with every foot's chosen foothold; (b...) each foot's cost map.
+
+    Cost maps are drawn on a shared colour scale clipped at the 95th percentile; infeasible
+    cells are grey. Each chosen footprint is outlined.
+    """
+    n = len(costs)
+    fig, axes = plt.subplots(1, n + 1, figsize=(4.0 * (n + 1), 4.2))
+    im = _top_down(axes[0], elevation, resolution, cmap="terrain")
+    fig.colorbar(im, ax=axes[0], fraction=0.046, label="height rel. hip [m]")
+    axes[0].set_title("(a) elevation patch")
+    finite = np.concatenate([c[np.isfinite(c)] for c in costs.values()])
+    vmax = float(np.percentile(finite, 95)) if finite.size else 1.0
+    cmap = plt.get_cmap("magma_r").with_extremes(bad="0.7")
+    nx, ny = _cell_position(nominal, elevation.shape, resolution)
+    for k, (name, cost) in enumerate(costs.items(), start=1):
+        ax = axes[k]
+        shown = np.where(np.isfinite(cost), cost, np.nan)
+        im = _top_down(ax, shown, resolution, cmap=cmap, vmin=0.0, vmax=vmax)
+        colour = FOOT_COLOURS.get(name, "tab:cyan")
+        for target in (ax, axes[0]):
+            target.add_patch(
+                _footprint_patch(choices[name], elevation.shape, feet[name], resolution, colour)
+            )
+            x, y = _cell_position(choices[name], elevation.shape, resolution)
+            target.plot(
+                y, x, "o", color=colour, markersize=5, label=name if target is axes[0] else None
+            )
+        ax.plot(ny, nx, "+", color="k", markersize=10)
+        foot = feet[name]
+        ax.set_title(f"({chr(ord('a') + k)}) {name} ($C_p$={foot.cp:+.1f}, $C_r$={foot.cr:+.1f})")
+    axes[0].plot(ny, nx, "+", color="k", markersize=10, label="nominal")
+    axes[0].legend(loc="lower right", fontsize=7)
+    fig.colorbar(im, ax=list(axes[1:]), fraction=0.02, label="smoothed $J_e$")
+    return fig

@@ -1,0 +1,79 @@
+"""Run profiles: every size of every notebook in one place (design.md, "Profiles").
+
+- ``smoke``: the whole chain in minutes, for tests and CI;
+- ``default``: the CPU run a newcomer gets from ``make reproduce``;
+- ``paper``: the paper's scale, for a GPU machine.
+
+One frozen dataclass, :class:`Profile`; ``smoke`` and ``paper`` are ``default`` with only the
+fields that must differ replaced. The pipeline injects each field into the notebooks whose
+``parameters`` cell names it; a notebook builds its :class:`Profile` back with
+:func:`get_profile` (``None`` there means "the profile's value").
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Every size of a run; units in the comments."""
+
+    name: str = "default"
+    seed: int = 0  # master seed: every Generator of the run derives from it
+
+    # Maps (design.md conventions)
+    resolution: float = 0.02  # [m] cell size of every elevation map
+    patch_cells: int = 40  # [cells] side of the hip-centred patch (s_x = s_y = 40)
+    hip_height: float = 0.5  # [m] hip above the ground for example patches
+
+    # Foothold selection (eqs. 1, 2, 9)
+    smoothing_cells: int = 5  # [cells] moving-average window (paper: 5 x 5)
+    alpha_d_terrain: float = 0.15  # [1/m] distance weight on the analytic J_e scale (notebook 01)
+
+    # Figures
+    figure_dpi: int = 150  # [dots per inch] PNG resolution
+
+
+DEFAULT = Profile()
+SMOKE = replace(DEFAULT, name="smoke", figure_dpi=60)
+PAPER = replace(DEFAULT, name="paper", figure_dpi=200)
+
+PROFILES: dict[str, Profile] = {p.name: p for p in (SMOKE, DEFAULT, PAPER)}
+
+
+def profile_fields() -> tuple[str, ...]:
+    """Names of the :class:`Profile` fields (the parameters the pipeline can inject)."""
+    return tuple(f.name for f in fields(Profile))
+
+
+def get_profile(name: str, **overrides: Any) -> Profile:
+    """The profile ``name`` with ``overrides`` applied; ``None`` values are ignored.
+
+    Raises ``ValueError`` for an unknown profile name or an unknown or mistyped field.
+    """
+    try:
+        profile = PROFILES[name]
+    except KeyError:
+        raise ValueError(f"unknown profile {name!r}; choose one of {sorted(PROFILES)}") from None
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    known = {f.name: f for f in fields(Profile)}
+    unknown = sorted(set(overrides) - set(known))
+    if unknown:
+        raise ValueError(f"unknown profile field(s) {unknown}; known: {sorted(known)}")
+    if "name" in overrides:
+        raise ValueError("the profile name cannot be overridden; pick another profile")
+    for key, value in overrides.items():
+        expected = type(getattr(profile, key))
+        ok = isinstance(value, expected) or (expected is float and isinstance(value, int))
+        if not ok or isinstance(value, bool) != (expected is bool):
+            raise ValueError(f"profile field {key!r} expects {expected.__name__}, got {value!r}")
+        if expected is float:
+            overrides[key] = float(value)
+    return replace(profile, **overrides)
+
+
+def as_dict(profile: Profile) -> dict[str, Any]:
+    """The profile as a plain dict (for metadata and papermill parameters)."""
+    return asdict(profile)
