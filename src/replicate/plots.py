@@ -78,9 +78,12 @@ def plot_soles(feet: Mapping[str, FootShape], resolution: float = 0.02) -> Figur
         ax3.set_box_aspect((foot.length, foot.width, 0.04))
         ax3.set_zlim(-0.016, 0.016)
         ax3.set_title(f"{name}: $C_p$ = {foot.cp:+.1f}, $C_r$ = {foot.cr:+.1f}")
-        ax3.set_xlabel("x [m]")
-        ax3.set_ylabel("y [m]")
-        ax3.set_zlabel("$h_p$ [m]")
+        ax3.set_xticks([-0.08, 0.0, 0.08])
+        ax3.set_yticks([-0.028, 0.028])
+        ax3.set_zticks([-0.01, 0.0, 0.01])
+        ax3.set_xlabel("x [m]", labelpad=8)
+        ax3.set_ylabel("y [m]", labelpad=6)
+        ax3.set_zlabel("$h_p$ [m]", labelpad=8)
         ax3.view_init(elev=25, azim=-60)
         ax2 = fig.add_subplot(2, len(feet), len(feet) + k + 1)
         levels = np.linspace(-0.016, 0.016, 17)
@@ -88,13 +91,13 @@ def plot_soles(feet: Mapping[str, FootShape], resolution: float = 0.02) -> Figur
         cx, cy = foot.footprint_offsets(resolution)
         ax2.scatter(*np.meshgrid(cy, cx), s=8, c="k", label="map cells under the foot")
         ax2.set_aspect("equal")
+        ax2.set_xticks([-0.02, 0.02])
         ax2.invert_xaxis()
         ax2.set_xlabel("y [m]")
         ax2.set_ylabel("x [m]")
         if k == len(feet) - 1:
             fig.colorbar(cs, ax=ax2, label="$h_p$ [m]")
-        if k == 0:
-            ax2.legend(loc="lower left", fontsize=7)
+        ax2.set_title("dots: map cells under the foot", fontsize=8)
     fig.suptitle(
         f"Fig. 3: foot soles $h_p = C_p x^2 + C_r y^2$ over "
         f"L x W = {next(iter(feet.values())).length} x {next(iter(feet.values())).width} m"
@@ -153,9 +156,9 @@ def plot_cost_maps(
     cells are grey. Each chosen footprint is outlined.
     """
     n = len(costs)
-    fig, axes = plt.subplots(1, n + 1, figsize=(4.0 * (n + 1), 4.2))
+    fig, axes = plt.subplots(1, n + 1, figsize=(4.2 * (n + 1), 4.4), layout="constrained")
     im = _top_down(axes[0], elevation, resolution, cmap="terrain")
-    fig.colorbar(im, ax=axes[0], fraction=0.046, label="height rel. hip [m]")
+    fig.colorbar(im, ax=axes[0], location="bottom", shrink=0.8, label="height rel. hip [m]")
     axes[0].set_title("(a) elevation patch")
     finite = np.concatenate([c[np.isfinite(c)] for c in costs.values()])
     vmax = float(np.percentile(finite, 95)) if finite.size else 1.0
@@ -179,5 +182,5 @@ def plot_cost_maps(
         ax.set_title(f"({chr(ord('a') + k)}) {name} ($C_p$={foot.cp:+.1f}, $C_r$={foot.cr:+.1f})")
     axes[0].plot(ny, nx, "+", color="k", markersize=10, label="nominal")
     axes[0].legend(loc="lower right", fontsize=7)
-    fig.colorbar(im, ax=list(axes[1:]), fraction=0.02, label="smoothed $J_e$")
+    fig.colorbar(im, ax=list(axes[1:]), location="bottom", shrink=0.5, label="smoothed $J_e$")
     return fig
