@@ -128,7 +128,7 @@ def execute_notebook(
                 progress_bar=progress,
             )
     except papermill.PapermillExecutionError as err:
-        cell = f"cell {err.exec_count} (index {err.cell_index})"
+        cell = f"cell In [{err.exec_count}] (index {err.cell_index} of the executed copy)"
         first_line = err.source.strip().splitlines()[0] if err.source.strip() else ""
         if first_line:
             cell += f", starting `{first_line[:80]}`"

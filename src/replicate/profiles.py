@@ -48,7 +48,7 @@ def profile_fields() -> tuple[str, ...]:
     return tuple(f.name for f in fields(Profile))
 
 
-def get_profile(name: str, **overrides: Any) -> Profile:
+def get_profile(name: str, /, **overrides: Any) -> Profile:
     """The profile ``name`` with ``overrides`` applied; ``None`` values are ignored.
 
     Raises ``ValueError`` for an unknown profile name or an unknown or mistyped field.

@@ -1,0 +1,67 @@
+"""The notebooks: committed clean, parameterised, and notebook 01 runs at the smoke profile."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import nbformat
+import papermill
+import pytest
+from conftest import ROOT
+
+from replicate.pipeline import discover_notebooks, run_pipeline
+from replicate.profiles import profile_fields
+
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_committed_notebooks_carry_no_outputs(path):
+    nb = nbformat.read(path, as_version=4)
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            assert not cell.outputs, f"{path.name} carries outputs: commit it clean"
+            assert cell.execution_count is None
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_parameters_cell_holds_profile_and_known_fields(path):
+    declared = papermill.inspect_notebook(str(path))
+    assert declared["profile"]["default"] == '"default"'
+    unknown = set(declared) - {"profile"} - set(profile_fields())
+    assert not unknown, f"{path.name} declares parameters no profile sets: {unknown}"
+
+
+def _copy_project(dest: Path) -> Path:
+    shutil.copytree(ROOT / "notebooks", dest / "notebooks")
+    (dest / "pyproject.toml").write_text("")
+    return dest
+
+
+def test_notebook_01_smoke_run_shows_fig4(tmp_path):
+    root = _copy_project(tmp_path / "a")
+    assert discover_notebooks(root)[0].id == "01"
+    run_pipeline("smoke", only=["01"], root=root, progress=False)
+    figures = root / "figures" / "smoke"
+    for name in ("fig03_foot_soles.png", "fig04_cost_maps.png", "design_space.png"):
+        assert (figures / name).stat().st_size > 10_000
+    numbers = json.loads((figures / "01_foot_model.json").read_text())
+    choices = numbers["fig4"]["choices"]
+    assert choices["ball"]["fit"]["cx2"] > 1 and choices["ball"]["fit"]["cy2"] > 1  # a hollow
+    assert abs(choices["flat"]["fit"]["cx2"]) < 0.5 and abs(choices["flat"]["fit"]["cy2"]) < 0.5
+    assert choices["soft"]["fit"]["cx2"] < -1 and abs(choices["soft"]["fit"]["cy2"]) < 0.6
+    cross = numbers["fig4"]["cross_cost"]
+    for foot, row in cross.items():
+        assert min(row, key=row.get) == foot, "each foot's own choice is its cheapest"
+    assert numbers["metadata"]["seed"] == 0 and numbers["metadata"]["versions"]["numpy"]
+    merged = json.loads((figures / "results.json").read_text())
+    assert merged["01_foot_model"] == numbers and merged["notebook_seconds"]["01_foot_model"] > 0
+
+    # Same profile and seed give the same bytes.
+    again = _copy_project(tmp_path / "b")
+    run_pipeline("smoke", only=["01"], root=again, progress=False)
+    for path in sorted(figures.glob("*")):
+        if path.name != "results.json":  # holds wall times
+            assert path.read_bytes() == (again / "figures" / "smoke" / path.name).read_bytes()

@@ -1,0 +1,90 @@
+"""The papermill runner on tiny notebooks written by the test, in a temporary project root."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from replicate.pipeline import (
+    NotebookFailed,
+    discover_notebooks,
+    main,
+    run_pipeline,
+    select_notebooks,
+)
+
+WRITE_NUMBERS = """
+from replicate.paths import figures_dir
+from replicate.profiles import get_profile
+from replicate.storage import atomic_write_json
+cfg = get_profile(profile, seed=seed)
+atomic_write_json(figures_dir(cfg.name) / "{stem}.json", {{"seed": cfg.seed, "answer": 42}})
+"""
+
+
+def _notebook(path: Path, *sources: str) -> None:
+    nb = nbformat.v4.new_notebook()
+    params = nbformat.v4.new_code_cell('profile = "default"\nseed = None')
+    params.metadata["tags"] = ["parameters"]
+    nb.cells = [params, *(nbformat.v4.new_code_cell(s) for s in sources)]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3"}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    nbformat.write(nb, path)
+
+
+@pytest.fixture
+def project(tmp_path: Path) -> Path:
+    nbs = tmp_path / "notebooks"
+    _notebook(nbs / "01_first.ipynb", WRITE_NUMBERS.format(stem="01_first"))
+    _notebook(nbs / "02_broken.ipynb", "x = 1", "raise RuntimeError('boom in cell two')")
+    _notebook(nbs / "03_last.ipynb", WRITE_NUMBERS.format(stem="03_last"))
+    return tmp_path
+
+
+def test_selection_by_only_and_from(project):
+    notebooks = discover_notebooks(project)
+    assert [nb.id for nb in notebooks] == ["01", "02", "03"]
+    assert [nb.id for nb in select_notebooks(notebooks, only=["03", "01"])] == ["01", "03"]
+    assert [nb.id for nb in select_notebooks(notebooks, start="02")] == ["02", "03"]
+    with pytest.raises(ValueError, match="unknown notebook id"):
+        select_notebooks(notebooks, only=["07"])
+
+
+def test_runs_inject_profile_and_merge_results(project):
+    results = run_pipeline("smoke", only=["01", "03"], root=project, progress=False)
+    merged = json.loads(results.read_text())
+    assert merged["profile"] == "smoke"
+    assert merged["01_first"] == {"seed": 0, "answer": 42}
+    assert set(merged["notebook_seconds"]) == {"01_first", "03_last"}
+    assert all(s > 0 for s in merged["notebook_seconds"].values())
+    executed = nbformat.read(project / "runs" / "smoke" / "01_first.ipynb", as_version=4)
+    injected = [c for c in executed.cells if "injected-parameters" in c.metadata.get("tags", [])]
+    assert injected and "profile = \"smoke\"" in injected[0].source
+    assert "seed = 0" in injected[0].source
+
+
+def test_a_failing_notebook_stops_the_run_and_keeps_earlier_outputs(project, capsys):
+    with pytest.raises(NotebookFailed) as info:
+        run_pipeline("smoke", root=project, progress=False)
+    message = str(info.value)
+    assert "02_broken" in message and "RuntimeError: boom in cell two" in message
+    # Executed copy: injected parameters, parameters, x = 1, then the raising cell.
+    assert "In [4]" in message and "index 3" in message and "raise RuntimeError" in message
+    executed = project / "runs" / "smoke" / "02_broken.ipynb"
+    assert str(executed) in message and executed.exists()
+    assert (project / "figures" / "smoke" / "01_first.json").exists()
+    assert not (project / "figures" / "smoke" / "03_last.json").exists()  # never ran
+    merged = json.loads((project / "figures" / "smoke" / "results.json").read_text())
+    assert "01_first" in merged and "02_broken" not in merged["notebook_seconds"]
+
+
+def test_cli_reports_failures_with_exit_status(project, monkeypatch, capsys):
+    monkeypatch.setenv("REPLICATE_ROOT", str(project))
+    assert main(["--profile", "smoke", "--only", "02", "--no-progress"]) == 1
+    assert "02_broken" in capsys.readouterr().err
+    assert main(["--profile", "smoke", "--from", "09"]) == 1
+    with pytest.raises(SystemExit):
+        main(["--profile", "gigantic"])

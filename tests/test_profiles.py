@@ -1,0 +1,42 @@
+"""Profiles: one frozen dataclass, overrides checked, unknown keys rejected."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from replicate.profiles import DEFAULT, PROFILES, get_profile, profile_fields
+
+
+def test_profiles_exist_and_are_frozen():
+    assert set(PROFILES) == {"smoke", "default", "paper"}
+    assert get_profile("default") == DEFAULT
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        DEFAULT.seed = 3  # type: ignore[misc]
+
+
+def test_smoke_and_paper_differ_from_default_only_where_they_must():
+    for name in ("smoke", "paper"):
+        changed = {
+            f for f in profile_fields() if getattr(PROFILES[name], f) != getattr(DEFAULT, f)
+        }
+        assert "name" in changed
+        # Map geometry is the paper's in every profile: a smaller run is smaller, not different.
+        assert not changed & {"resolution", "patch_cells", "smoothing_cells"}
+
+
+def test_overrides_are_typed_and_unknown_keys_rejected():
+    p = get_profile("smoke", seed=7, resolution=None, alpha_d_terrain=1)
+    assert (p.name, p.seed, p.resolution, p.alpha_d_terrain) == ("smoke", 7, 0.02, 1.0)
+    assert isinstance(p.alpha_d_terrain, float)
+    with pytest.raises(ValueError, match="unknown profile field"):
+        get_profile("default", sed=1)
+    with pytest.raises(ValueError, match="expects int"):
+        get_profile("default", seed=1.5)
+    with pytest.raises(ValueError, match="expects int"):
+        get_profile("default", seed=True)
+    with pytest.raises(ValueError, match="unknown profile 'huge'"):
+        get_profile("huge")
+    with pytest.raises(ValueError, match="name"):
+        get_profile("default", name="paper")
