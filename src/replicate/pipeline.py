@@ -125,6 +125,7 @@ def execute_notebook(
                 parameters=params,
                 cwd=str(notebook.path.parent),
                 kernel_name="python3",
+                language="python",
                 progress_bar=progress,
             )
     except papermill.PapermillExecutionError as err:
