@@ -15,8 +15,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from replicate.foot import FootShape
+from replicate.maps import grid
 from replicate.storage import atomic_write
-from replicate.terrain import grid
 
 FOOT_COLOURS = {"ball": "tab:red", "flat": "tab:blue", "soft": "tab:green"}
 

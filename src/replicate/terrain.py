@@ -1,10 +1,10 @@
 """Terrain primitives in metres (paper Sec. IV-B's ingredients: flat regions, steps, concavities,
 bumps, rough patches, slopes).
 
-Each primitive is a pure function of the cell-centre coordinates ``(x, y)`` returned by
-:func:`grid` and of sizes in metres; it returns a height field [m] to be summed with others. The
-quadratic primitives have a known curvature (``h = k r^2`` has ``c_{x,2} = c_{y,2} = k``), which
-is what the foot model compares against:
+Each primitive is a pure function of the cell-centre coordinates ``(x, y)`` of
+:func:`replicate.maps.grid` and of sizes in metres; it returns a height field [m] to be summed
+with others. The quadratic primitives have a known curvature (``h = k r^2`` has
+``c_{x,2} = c_{y,2} = k``), which is what the foot model compares against:
 
 - :func:`hollow`: a paraboloid bowl, curvature ``+depth / radius^2`` (a ball foot's match);
 - :func:`bump`: a paraboloid cap, curvature ``-height / radius^2``;
@@ -19,16 +19,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
-from replicate.foot import _check_resolution
-
-
-def grid(shape: tuple[int, int], resolution: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
-    """Cell-centre coordinates ``(x, y)``, each ``(sx, sy)`` [m], origin at the map's centre."""
-    resolution = _check_resolution(resolution)
-    sx, sy = shape
-    x = (np.arange(sx) - (sx - 1) / 2.0) * resolution
-    y = (np.arange(sy) - (sy - 1) / 2.0) * resolution
-    return np.meshgrid(x, y, indexing="ij")
+from replicate.maps import grid
 
 
 def hollow(

@@ -1,0 +1,121 @@
+"""The kinematic term J_K of eq. 3 on a hip-centred elevation map.
+
+Each cell's foothold is ``(cell x, cell y, terrain height)`` in the hip frame (heights relative to
+the hip, design.md); the FOOT frame goes ``contact_offset`` (7.5 mm) above it, as with a vertical
+shank. Then
+
+    J_K = inf                      outside the workspace (IK out of reach or limits), in collision
+                                   (leg-terrain or under the body), or on a missing (NaN) cell;
+    J_K = exp(-K_M / margin_scale) otherwise.
+
+The paper's eq. 3 writes J_K = K_M inside the workspace, but a margin is a reward: a foothold far
+from the workspace border must be cheaper. We use a decreasing, bounded function: 1 at the border,
+exp(-1) = 0.37 at ``margin_scale`` = 5 cm inside, 0.14 at 10 cm (the standing foot has about
+11 cm). Bounded in [0, 1], it composes with J_e in eq. 9 without dominating it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from replicate.foot import _check_resolution
+from replicate.kinematics.collision import leg_terrain_collision, under_body
+from replicate.kinematics.model import check_leg, leg_kinematics
+from replicate.kinematics.workspace import workspace_grid
+from replicate.maps import grid
+
+MARGIN_SCALE = 0.05  # [m] length over which the kinematic cost decays
+
+
+@dataclass(frozen=True)
+class KinematicTerms:
+    """Per-cell kinematic quantities of a hip-centred map, each ``(sx, sy)``."""
+
+    margin: np.ndarray  # K_M [m], NaN on missing cells
+    reachable: np.ndarray  # IK within reach and joint limits
+    leg_collision: np.ndarray  # thigh/shank/drives below the terrain
+    body_collision: np.ndarray  # foothold under the body
+    missing: np.ndarray  # NaN terrain cell
+    q: np.ndarray  # (sx, sy, 3) IK configuration [rad], NaN where unreachable
+
+    @property
+    def feasible(self) -> np.ndarray:
+        return self.reachable & ~self.leg_collision & ~self.body_collision & ~self.missing
+
+
+def _check_map(elevation: np.ndarray) -> np.ndarray:
+    elevation = np.asarray(elevation)
+    if elevation.ndim != 2 or elevation.size == 0:
+        raise ValueError(f"elevation must be a non-empty 2-D map (sx, sy), got {elevation.shape}")
+    if not np.issubdtype(elevation.dtype, np.number) or np.iscomplexobj(elevation):
+        raise ValueError(f"elevation must hold real heights, got dtype {elevation.dtype}")
+    if np.isinf(elevation).any():
+        raise ValueError("elevation holds +-inf heights; mark missing cells with NaN instead")
+    return elevation.astype(np.float64, copy=False)
+
+
+@functools.lru_cache(maxsize=16)
+def _under_body_map(leg: str, shape: tuple[int, int], resolution: float) -> np.ndarray:
+    """Cells of a hip-centred map that lie under the body (depends on the grid only)."""
+    x, y = grid(shape, resolution)
+    mask = under_body(leg_kinematics(leg), x, y)
+    mask.setflags(write=False)
+    return mask
+
+
+def kinematic_terms(
+    elevation: np.ndarray, leg: str = "LF", resolution: float = 0.02
+) -> KinematicTerms:
+    """Workspace margin, reachability and collisions of every cell's foothold (eqs. 3, 4)."""
+    kin = leg_kinematics(check_leg(leg))
+    resolution = _check_resolution(resolution)
+    elevation = _check_map(elevation)
+    shape = elevation.shape
+    x, y = grid(shape, resolution)
+    missing = np.isnan(elevation)
+    z = np.where(missing, 0.0, elevation) + kin.contact_offset
+    targets = kin.hip + np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)  # base frame
+    q, reachable = kin.inverse(targets)
+    margin = workspace_grid().margin(kin.to_reference(targets - kin.hip))
+    leg_hit = np.zeros(len(targets), dtype=bool)
+    if reachable.any():
+        leg_hit[reachable] = leg_terrain_collision(kin, q[reachable], elevation, resolution)
+    return KinematicTerms(
+        margin=np.where(missing, np.nan, margin.reshape(shape)),
+        reachable=reachable.reshape(shape) & ~missing,
+        leg_collision=leg_hit.reshape(shape),
+        body_collision=_under_body_map(kin.leg, shape, resolution),
+        missing=missing,
+        q=q.reshape(*shape, 3),
+    )
+
+
+def kinematic_cost(
+    elevation: np.ndarray,
+    leg: str = "LF",
+    resolution: float = 0.02,
+    margin_scale: float = MARGIN_SCALE,
+) -> np.ndarray:
+    """J_K (eq. 3) of every cell of a hip-centred map, ``(sx, sy)``; ``inf`` where infeasible.
+
+    Parameters
+    ----------
+    elevation : ndarray, shape (sx, sy)
+        Terrain heights relative to the hip [m]; axis 0 = x; NaN = missing.
+    leg : {"LF", "RF", "LH", "RH"}
+        The moving leg; the map is centred on its hip.
+    resolution : float
+        Cell size [m].
+    margin_scale : float
+        Decay length of ``exp(-K_M / margin_scale)`` [m].
+    """
+    if not math.isfinite(margin_scale) or margin_scale <= 0:
+        raise ValueError(f"margin_scale must be a positive length, got {margin_scale!r}")
+    terms = kinematic_terms(elevation, leg, resolution)
+    margin = np.nan_to_num(terms.margin, nan=0.0)
+    cost = np.exp(-np.maximum(margin, 0.0) / margin_scale)
+    return np.where(terms.feasible, cost, np.inf)

@@ -1,0 +1,174 @@
+"""The workspace margin K_M of eq. 4: signed distance from a foot position to the border of the
+leg's reachable set.
+
+The paper fits Gaussian mixtures to the constrained regions; we compute the distance itself:
+
+1. sample the joint space of the reference leg (LF) on a grid inside its limits, so finely that
+   neighbouring samples land less than 0.7 voxel apart (the step of each joint is set by its
+   largest lever arm), and compute the FOOT positions with the vectorised chain (tested equal to
+   Pinocchio's FK);
+2. mark the voxels (``voxel`` = 1 cm) of the hip frame that hold a sample, close 1-voxel gaps and
+   fill enclosed holes;
+3. take a signed Euclidean distance transform (scipy.ndimage): positive inside, negative
+   outside, zero on the border (half a voxel between the last inside and the first outside
+   centre);
+4. look it up with trilinear interpolation (``scipy.ndimage.map_coordinates``, order 1); beyond
+   the grid the margin keeps decreasing with the distance to the grid.
+
+Other legs use the LF grid on mirrored positions (ANYmal C is mirror-symmetric; a test checks the
+FK symmetry to 1e-12). The grid is cached under ``data/cache/`` keyed by a hash of the URDF, the
+limits and these parameters.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import io
+import json
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from replicate.kinematics.model import LegKinematics, anymal_c_urdf, check_points, leg_kinematics
+from replicate.paths import cache_dir
+from replicate.storage import atomic_write_bytes
+
+#: Bump when the construction changes, so stale caches are never reused.
+WORKSPACE_VERSION = 1
+VOXEL = 0.01  # [m] voxel size of the reachable-set grid
+PADDING = 0.05  # [m] free margin around the sampled set inside the grid
+
+
+@dataclass(frozen=True)
+class WorkspaceGrid:
+    """Signed distance field of the LF leg's reachable set in its hip frame.
+
+    Attributes
+    ----------
+    sdf : ndarray, shape (nx, ny, nz), float32
+        Signed distance [m] at voxel centres, positive inside.
+    origin : ndarray, shape (3,)
+        Hip-frame position of voxel ``(0, 0, 0)``'s centre [m].
+    voxel : float
+        Voxel size [m].
+    """
+
+    sdf: np.ndarray
+    origin: np.ndarray
+    voxel: float
+
+    def margin(self, p_hip: np.ndarray) -> np.ndarray:
+        """Trilinear lookup of the signed distance at hip-frame positions ``(N, 3)``."""
+        idx = (p_hip - self.origin) / self.voxel  # (N, 3) fractional voxel indices
+        upper = np.array(self.sdf.shape) - 1
+        clamped = np.clip(idx, 0, upper)
+        value = ndimage.map_coordinates(self.sdf, clamped.T, order=1, mode="nearest")
+        outside = np.linalg.norm((idx - clamped) * self.voxel, axis=1)
+        return value - outside
+
+
+def _sample_reachable(kin: LegKinematics, voxel: float) -> np.ndarray:
+    """FOOT positions in the hip frame over a joint grid inside the limits, ``(M, 3)``."""
+    lower, upper = kin.lower_limits, kin.upper_limits
+    # Lever arms bound how far a joint step moves the foot: HAA <= |hip -> foot|,
+    # HFE <= |HFE -> foot|, KFE <= |KFE -> foot|.
+    lever = np.array(
+        [
+            np.linalg.norm(kin._a) + np.linalg.norm(kin._b) + np.linalg.norm(kin._c),
+            np.linalg.norm(kin._b) + np.linalg.norm(kin._c),
+            np.linalg.norm(kin._c),
+        ]
+    )
+    steps = 0.7 * voxel / lever
+    counts = np.ceil((upper - lower) / steps).astype(int) + 1
+    q2, q3 = np.meshgrid(
+        np.linspace(lower[1], upper[1], counts[1]),
+        np.linspace(lower[2], upper[2], counts[2]),
+        indexing="ij",
+    )
+    planar = np.stack([np.zeros(q2.size), q2.ravel(), q3.ravel()], axis=1)
+    # HAA is a roll about the hip's x axis: rotate the zero-HAA positions instead of redoing FK.
+    p0 = kin.forward(planar) - kin.hip  # (K, 3)
+    s1 = kin._signs[0]
+    q1 = np.linspace(lower[0], upper[0], counts[0])
+    c, s = np.cos(s1 * q1)[:, None], np.sin(s1 * q1)[:, None]
+    x = np.broadcast_to(p0[:, 0], (len(q1), len(p0)))
+    y = c * p0[:, 1] - s * p0[:, 2]
+    z = s * p0[:, 1] + c * p0[:, 2]
+    return np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+
+
+def build_workspace(voxel: float = VOXEL) -> WorkspaceGrid:
+    """Build the LF leg's signed distance field (seconds)."""
+    kin = leg_kinematics("LF")
+    points = _sample_reachable(kin, voxel)
+    low = points.min(axis=0) - PADDING
+    high = points.max(axis=0) + PADDING
+    origin = np.floor(low / voxel) * voxel
+    shape = np.ceil((high - origin) / voxel).astype(int) + 1
+    index = np.floor((points - origin) / voxel + 0.5).astype(np.int64)
+    inside = np.zeros(shape, dtype=bool)
+    inside[index[:, 0], index[:, 1], index[:, 2]] = True
+    inside = ndimage.binary_closing(inside, structure=np.ones((3, 3, 3)), border_value=0)
+    inside = ndimage.binary_fill_holes(inside)
+    d_in = ndimage.distance_transform_edt(inside)
+    d_out = ndimage.distance_transform_edt(~inside)
+    sdf = np.where(inside, d_in - 0.5, -(d_out - 0.5)) * voxel
+    return WorkspaceGrid(sdf=sdf.astype(np.float32), origin=origin, voxel=voxel)
+
+
+def _cache_key(voxel: float) -> str:
+    kin = leg_kinematics("LF")
+    payload = {
+        "version": WORKSPACE_VERSION,
+        "urdf_sha256": hashlib.sha256(anymal_c_urdf().read_bytes()).hexdigest(),
+        "lower": kin.lower_limits.tolist(),
+        "upper": kin.upper_limits.tolist(),
+        "voxel": voxel,
+        "padding": PADDING,
+    }
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _save(grid: WorkspaceGrid, path: Path) -> None:
+    buffer = io.BytesIO()
+    np.savez(buffer, sdf=grid.sdf, origin=grid.origin, voxel=np.array(grid.voxel))
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def _load(path: Path) -> WorkspaceGrid:
+    with np.load(path, allow_pickle=False) as data:
+        grid = WorkspaceGrid(sdf=data["sdf"], origin=data["origin"], voxel=float(data["voxel"]))
+    if grid.sdf.ndim != 3 or grid.origin.shape != (3,) or not math.isfinite(grid.voxel):
+        raise ValueError(f"{path} does not hold a workspace grid")
+    return grid
+
+
+@functools.lru_cache(maxsize=2)
+def workspace_grid(voxel: float = VOXEL, cache: Path | None = None) -> WorkspaceGrid:
+    """The LF workspace grid, from ``data/cache/`` when present and valid, else built and cached."""
+    folder = cache if cache is not None else cache_dir()
+    path = folder / f"workspace_LF_{_cache_key(voxel)}.npz"
+    if path.exists():
+        try:
+            return _load(path)
+        except (OSError, ValueError, KeyError) as err:
+            warnings.warn(f"rebuilding the corrupt workspace cache {path}: {err}", stacklevel=2)
+    grid = build_workspace(voxel)
+    _save(grid, path)
+    return grid
+
+
+def workspace_margin(p: np.ndarray, leg: str = "LF") -> np.ndarray:
+    """Workspace margin K_M (eq. 4) of FOOT positions ``p (N, 3)`` in the base frame [m].
+
+    Positive inside the leg's reachable set (the distance to its border), negative outside.
+    """
+    kin = leg_kinematics(leg)
+    p = check_points(p)
+    return workspace_grid().margin(kin.to_reference(p - kin.hip))
