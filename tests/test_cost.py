@@ -139,9 +139,7 @@ def _fig4_map() -> tuple[np.ndarray, dict[str, np.ndarray]]:
     regions = {
         "hollow": r2 < 0.09**2,
         "crest": (np.abs(x + 0.2) <= 0.03) & (y > 0.1),
-        "flat": ~(
-            (r2 < (0.16 + 0.1) ** 2) | ((np.abs(x + 0.2) < 0.15 + 0.1) & (y > 0.05 - 0.04))
-        ),
+        "flat": ~((r2 < (0.16 + 0.1) ** 2) | ((np.abs(x + 0.2) < 0.15 + 0.1) & (y > 0.05 - 0.04))),
     }
     return (h - 0.5).astype(np.float32), regions
 

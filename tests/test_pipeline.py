@@ -63,7 +63,7 @@ def test_runs_inject_profile_and_merge_results(project):
     assert all(s > 0 for s in merged["notebook_seconds"].values())
     executed = nbformat.read(project / "runs" / "smoke" / "01_first.ipynb", as_version=4)
     injected = [c for c in executed.cells if "injected-parameters" in c.metadata.get("tags", [])]
-    assert injected and "profile = \"smoke\"" in injected[0].source
+    assert injected and 'profile = "smoke"' in injected[0].source
     assert "seed = 0" in injected[0].source
 
 

@@ -18,9 +18,7 @@ def test_profiles_exist_and_are_frozen():
 
 def test_smoke_and_paper_differ_from_default_only_where_they_must():
     for name in ("smoke", "paper"):
-        changed = {
-            f for f in profile_fields() if getattr(PROFILES[name], f) != getattr(DEFAULT, f)
-        }
+        changed = {f for f in profile_fields() if getattr(PROFILES[name], f) != getattr(DEFAULT, f)}
         assert "name" in changed
         # Map geometry is the paper's in every profile: a smaller run is smaller, not different.
         assert not changed & {"resolution", "patch_cells", "smoothing_cells"}

@@ -10,8 +10,9 @@ the shank tube within reach of the foot sphere are dropped: the foot touching th
 contact, not a collision. Map cells outside the map repeat the edge (as the terrain cost does);
 NaN cells are treated as no obstacle here (their footholds are infeasible anyway).
 
-A foothold under the body is a collision too: the base's collision shapes (box, drive cylinders,
-faces), projected on the ground as axis-aligned rectangles and grown by the foot sphere's radius.
+A foothold under the body is a collision too: inside the bounding rectangle of the base's
+collision shapes (box, drive cylinders, faces) projected on the ground, grown by the foot sphere's
+radius.
 """
 
 from __future__ import annotations
@@ -132,7 +133,18 @@ def leg_terrain_collision(
 
 
 @functools.lru_cache(maxsize=1)
-def body_rectangles() -> np.ndarray:
+def body_footprint() -> np.ndarray:
+    """The body's ground footprint ``(x0, x1, y0, y1)`` [m] in the base frame.
+
+    The bounding rectangle of the ground projections of the base's collision shapes (box, drive
+    cylinders, faces): the collision model leaves gaps between the shapes that the real shell
+    does not have.
+    """
+    rects = _base_rectangles()
+    return np.array([rects[:, 0].min(), rects[:, 1].max(), rects[:, 2].min(), rects[:, 3].max()])
+
+
+def _base_rectangles() -> np.ndarray:
     """Ground projections of the base's collision shapes, ``(M, 4)`` as (x0, x1, y0, y1) [m]."""
     base_joint = 0  # fixed-base model: the base is the universe
     rects = []
@@ -166,11 +178,5 @@ def under_body(kin: LegKinematics, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Whether hip-frame footholds ``(x, y)`` lie under the body (grown by the foot's radius)."""
     _, radius = kin.foot_sphere_in_kfe()
     bx, by = x + kin.hip[0], y + kin.hip[1]
-    rects = body_rectangles()
-    inside = (
-        (bx[..., None] >= rects[:, 0] - radius)
-        & (bx[..., None] <= rects[:, 1] + radius)
-        & (by[..., None] >= rects[:, 2] - radius)
-        & (by[..., None] <= rects[:, 3] + radius)
-    )
-    return inside.any(axis=-1)
+    x0, x1, y0, y1 = body_footprint()
+    return (bx >= x0 - radius) & (bx <= x1 + radius) & (by >= y0 - radius) & (by <= y1 + radius)

@@ -1,0 +1,249 @@
+"""ANYmal C leg kinematics against Pinocchio's own FK, the URDF's facts, symmetry and geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from replicate.kinematics import (
+    LEGS,
+    LegKinematics,
+    anymal_c_urdf,
+    kinematic_cost,
+    kinematic_terms,
+    leg_kinematics,
+    workspace_margin,
+)
+from replicate.kinematics.model import robot_model
+from replicate.kinematics.workspace import build_workspace, workspace_grid
+
+#: SRDF "standing" pose per leg (HAA, HFE, KFE).
+STANDING = {
+    "LF": (-0.1, 0.7, -1.0),
+    "RF": (0.1, 0.7, -1.0),
+    "LH": (-0.1, -0.7, 1.0),
+    "RH": (0.1, -0.7, 1.0),
+}
+#: Joint-angle sign changes that mirror LF onto each leg.
+Q_MIRROR = {"LF": (1, 1, 1), "RF": (-1, 1, 1), "LH": (1, -1, -1), "RH": (-1, -1, -1)}
+#: Position mirror (x, y) about the hip.
+P_MIRROR = {"LF": (1, 1), "RF": (1, -1), "LH": (-1, 1), "RH": (-1, -1)}
+
+
+def test_urdf_comes_from_the_installed_package():
+    path = anymal_c_urdf()
+    assert path.is_file() and path.parts[-3:] == (
+        "anymal_c_simple_description",
+        "urdf",
+        "anymal.urdf",
+    )
+    assert "site-packages" in str(path) or "dist-packages" in str(path)
+
+
+@pytest.mark.parametrize("leg", LEGS)
+def test_model_facts_measured_from_the_urdf(leg):
+    kin = LegKinematics(leg)
+    sx, sy = (1 if leg[1] == "F" else -1), (1 if leg[0] == "L" else -1)
+    np.testing.assert_allclose(kin.hip, [sx * 0.2999, sy * 0.104, 0.0], atol=1e-12)
+    # Offsets at zero joint angles, in the base frame.
+    np.testing.assert_allclose(kin._a, [sx * 0.0599, sy * 0.08381, 0.0], atol=1e-9)
+    np.testing.assert_allclose(kin._b, [0.0, sy * 0.1003, -0.285], atol=1e-9)
+    np.testing.assert_allclose(kin._c, [sx * 0.08795, sy * 0.01305, -0.33797], atol=1e-9)
+    _centre, radius = kin.foot_sphere_in_kfe()
+    assert radius == 0.03
+    assert kin.contact_offset == pytest.approx(0.0075, abs=1e-12)
+    haa = (-0.72, 0.49) if leg[0] == "L" else (-0.49, 0.72)
+    np.testing.assert_allclose([kin.lower_limits[0], kin.upper_limits[0]], haa)
+    if leg[1] == "F":
+        np.testing.assert_allclose(kin.lower_limits[1:], [-1.2, -2.4])
+        np.testing.assert_allclose(kin.upper_limits[1:], [1.4, 0.0])
+    else:
+        np.testing.assert_allclose(kin.lower_limits[1:], [-1.4, 0.0])
+        np.testing.assert_allclose(kin.upper_limits[1:], [1.2, 2.4])
+    standing = np.array([STANDING[leg]])
+    assert np.all((standing >= kin.lower_limits) & (standing <= kin.upper_limits))
+    # The standing pose puts the base about 0.54 m above the contact point.
+    base_height = -(kin.forward(standing)[0, 2] - kin.contact_offset)
+    assert base_height == pytest.approx(0.54, abs=0.01)
+
+
+@pytest.mark.parametrize("leg", LEGS)
+def test_forward_matches_pinocchio(leg):
+    kin = LegKinematics(leg)
+    model = robot_model()
+    data = model.createData()
+    frame = model.getFrameId(f"{leg}_FOOT")
+    q = np.random.default_rng(1).uniform(kin.lower_limits - 1, kin.upper_limits + 1, (40, 3))
+    ours = kin.forward(q)
+    for n in range(len(q)):
+        full = np.zeros(model.nq)
+        full[list(kin.q_index)] = q[n]
+        pin.framesForwardKinematics(model, data, full)
+        np.testing.assert_allclose(ours[n], data.oMf[frame].translation, atol=1e-9)
+
+
+@pytest.mark.parametrize("leg", LEGS)
+def test_inverse_then_forward_returns_the_input(leg):
+    kin = LegKinematics(leg)
+    q = np.random.default_rng(2).uniform(kin.lower_limits, kin.upper_limits, (5000, 3))
+    p = kin.forward(q)
+    q_ik, ok = kin.inverse(p)
+    assert ok.all()
+    np.testing.assert_allclose(kin.forward(q_ik), p, atol=1e-6)
+    # The standing pose (foot below the hip, knee inward) is the solution found.
+    q_stand, ok = kin.inverse(kin.forward(np.array([STANDING[leg]])))
+    assert ok[0]
+    np.testing.assert_allclose(q_stand[0], STANDING[leg], atol=1e-9)
+
+
+def test_inverse_flags_unreachable_points_and_rejects_bad_input():
+    kin = LegKinematics("LF")
+    far = kin.hip + np.array([[0.0, 0.0, -1.0], [0.8, 0.0, -0.3], [0.0, 0.0, 0.0]])
+    _q, ok = kin.inverse(far)
+    assert not ok.any()
+    assert (workspace_margin(far) < 0).all()
+    with pytest.raises(ValueError, match="unknown leg"):
+        LegKinematics("LM")
+    with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
+        kin.inverse(np.zeros(3))
+    with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
+        kin.forward(np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="NaN"):
+        kin.inverse(np.array([[0.3, 0.2, np.nan]]))
+    with pytest.raises(ValueError, match="NaN"):
+        workspace_margin(np.array([[np.nan, 0.2, -0.5]]))
+
+
+@pytest.mark.parametrize("leg", ["RF", "LH", "RH"])
+def test_legs_are_mirror_images_of_lf(leg):
+    lf, other = LegKinematics("LF"), LegKinematics(leg)
+    q = np.random.default_rng(3).uniform(lf.lower_limits, lf.upper_limits, (500, 3))
+    p_lf = lf.forward(q) - lf.hip
+    p_other = other.forward(q * np.array(Q_MIRROR[leg])) - other.hip
+    mx, my = P_MIRROR[leg]
+    np.testing.assert_allclose(p_other, p_lf * np.array([mx, my, 1]), atol=1e-12)
+    mirrored_limits = np.sort(
+        np.stack([lf.lower_limits, lf.upper_limits]) * np.array(Q_MIRROR[leg]), axis=0
+    )
+    np.testing.assert_allclose(mirrored_limits, [other.lower_limits, other.upper_limits])
+
+
+def _rough_map(seed: int = 4, hip_height: float = 0.54) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    h = rng.normal(size=(40, 40)) * 0.03
+    h[25:30, 5:12] += 0.15  # a block
+    return (h - hip_height).astype(np.float32)
+
+
+@pytest.mark.parametrize("leg", ["RF", "LH", "RH"])
+def test_kinematic_cost_is_mirror_symmetric(leg):
+    elevation = _rough_map()
+    lf = kinematic_cost(elevation, "LF")
+    mx, my = P_MIRROR[leg]
+    mirrored = elevation[::mx, ::my]
+    other = kinematic_cost(mirrored, leg)[::mx, ::my]
+    np.testing.assert_array_equal(np.isinf(lf), np.isinf(other))
+    finite = np.isfinite(lf)
+    np.testing.assert_allclose(lf[finite], other[finite], atol=1e-9)
+    assert 0.1 < finite.mean() < 0.9
+
+
+def test_margin_is_a_signed_distance_to_the_workspace_border():
+    kin = leg_kinematics("LF")
+    standing = kin.forward(np.array([STANDING["LF"]]))
+    assert workspace_margin(standing)[0] > 0.08
+    # Along a ray from the standing foot outwards the margin falls, crosses 0 where the IK
+    # stops being feasible, and keeps falling outside.
+    s = np.linspace(0.0, 0.6, 301)[:, None]
+    ray = standing + s * np.array([[1.0, 0.3, 0.2]]) / np.linalg.norm([1.0, 0.3, 0.2])
+    margin = workspace_margin(ray)
+    _, ok = kin.inverse(ray)
+    assert np.all(np.diff(margin) < 0.002)  # 1-Lipschitz along the ray, falling
+    first_out = np.argmax(~ok)
+    assert ok[:first_out].all() and not ok[first_out:].any()
+    crossing = s[np.argmax(margin < 0), 0]
+    assert abs(crossing - s[first_out, 0]) < 0.015
+    assert margin[-1] < -0.1
+    # On the sampled border (the leg straight at the KFE limit) the margin is about 0.
+    q = np.random.default_rng(5).uniform(kin.lower_limits, kin.upper_limits, (500, 3))
+    q[:, 2] = kin.upper_limits[2]
+    border = workspace_margin(kin.forward(q))
+    assert np.abs(border).max() < 0.012
+    # A distance field: |m(a) - m(b)| <= |a - b| (+ interpolation slack).
+    a = kin.forward(np.random.default_rng(6).uniform(kin.lower_limits, kin.upper_limits, (500, 3)))
+    b = a + np.random.default_rng(7).normal(size=a.shape) * 0.05
+    lipschitz = np.abs(workspace_margin(a) - workspace_margin(b)) / np.linalg.norm(a - b, axis=1)
+    assert lipschitz.max() < 1.3
+
+
+def test_workspace_cache_is_keyed_written_atomically_and_rebuilt_if_corrupt(tmp_path):
+    grid = workspace_grid(cache=tmp_path)
+    files = list(tmp_path.glob("workspace_LF_*.npz"))
+    assert len(files) == 1 and not list(tmp_path.glob(".*tmp"))
+    reference = build_workspace()
+    np.testing.assert_array_equal(grid.sdf, reference.sdf)
+    files[0].write_bytes(b"not a numpy file")
+    workspace_grid.cache_clear()
+    with pytest.warns(UserWarning, match="corrupt workspace cache"):
+        rebuilt = workspace_grid(cache=tmp_path)
+    np.testing.assert_array_equal(rebuilt.sdf, reference.sdf)
+    workspace_grid.cache_clear()
+
+
+def test_flat_ground_at_standing_height_has_no_leg_collision():
+    flat = np.full((40, 40), -0.54, dtype=np.float32)
+    terms = kinematic_terms(flat, "LF")
+    assert not terms.leg_collision.any()
+    assert terms.reachable.mean() > 0.4
+    # The standing foot's cell is feasible and cheap; cells under the body are infeasible.
+    kin = leg_kinematics("LF")
+    foot = kin.forward(np.array([STANDING["LF"]]))[0] - kin.hip
+    i, j = (np.rint(foot[:2] / 0.02 + 19.5)).astype(int)
+    cost = kinematic_cost(flat, "LF")
+    assert np.isfinite(cost[i, j]) and cost[i, j] < 0.2
+    assert terms.body_collision[9, 12] and np.isinf(cost[9, 12])  # x = -0.21, y = -0.15: body
+    assert not terms.body_collision[0, 0]  # x = y = -0.39: behind the body's side
+
+
+def test_a_wall_in_front_of_the_shank_makes_the_cells_behind_it_collide():
+    flat = np.full((40, 40), -0.54, dtype=np.float32)
+    x = (np.arange(40) - 19.5) * 0.02
+    wall = flat.copy()
+    wall[(x > 0.10) & (x < 0.15), :] += 0.3
+    before = kinematic_terms(flat, "LF")
+    after = kinematic_terms(wall, "LF")
+    behind = (x > 0.17)[:, None] & before.reachable & ~before.body_collision
+    assert behind.sum() > 20
+    assert after.leg_collision[behind].all()
+    cost = kinematic_cost(wall, "LF")
+    assert np.isinf(cost[behind]).all()
+    near_side = (x < -0.05)[:, None] & before.feasible  # the wall is 15 cm away or more
+    assert near_side.sum() > 20 and not after.leg_collision[near_side].any()
+
+
+def test_nan_cells_are_infeasible_and_bad_maps_raise():
+    elevation = np.full((40, 40), -0.54, dtype=np.float32)
+    elevation[22, 30] = np.nan
+    cost = kinematic_cost(elevation)
+    assert np.isinf(cost[22, 30]) and not np.isnan(cost).any()
+    with pytest.raises(ValueError, match="2-D"):
+        kinematic_cost(np.zeros(40))
+    with pytest.raises(ValueError, match="inf"):
+        kinematic_cost(np.full((40, 40), np.inf))
+    with pytest.raises(ValueError, match="resolution"):
+        kinematic_cost(elevation, resolution=0.0)
+    with pytest.raises(ValueError, match="margin_scale"):
+        kinematic_cost(elevation, margin_scale=-1.0)
+    with pytest.raises(ValueError, match="unknown leg"):
+        kinematic_cost(elevation, leg="left")
+
+
+def test_cost_decreases_with_the_margin():
+    flat = np.full((40, 40), -0.54, dtype=np.float32)
+    terms = kinematic_terms(flat)
+    cost = kinematic_cost(flat)
+    ok = terms.feasible
+    order = np.argsort(terms.margin[ok])
+    assert np.all(np.diff(cost[ok][order]) <= 1e-12)
+    assert cost[ok].max() <= 1.0 and cost[ok].min() > 0.0
