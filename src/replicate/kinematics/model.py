@@ -84,12 +84,10 @@ def check_leg(leg: str) -> str:
     return leg
 
 
-def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotations by ``angle (N,)`` about the unit ``axis (3,)`` (Rodrigues), ``(N, 3, 3)``."""
+def _skew(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cross-product matrix ``K`` of a unit axis and ``K^2`` (Rodrigues' formula)."""
     k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s = np.sin(angle)[:, None, None]
-    c = np.cos(angle)[:, None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    return k, k @ k
 
 
 def _joint_axis(model, joint_id: int) -> np.ndarray:
@@ -171,6 +169,7 @@ class LegKinematics:
         self.upper_limits = np.array([haa_upper, hfe[1], kfe[1]])
         for array in (self.lower_limits, self.upper_limits):
             array.setflags(write=False)
+        self._skew = tuple(_skew(axis) for axis in self._chain.axes)
         self._planar_geometry()
         self._foot_sphere = self._read_foot_sphere()
 
@@ -185,14 +184,22 @@ class LegKinematics:
         q = np.asarray(q, dtype=np.float64)
         if q.ndim != 2 or q.shape[1] != 3:
             raise ValueError(f"q must have shape (N, 3), got {q.shape}")
+        n = len(q)
         frames = []
-        rotation = np.eye(3)[None]
-        translation = np.zeros((1, 3))
+        rotation = np.broadcast_to(np.eye(3), (n, 3, 3))
+        translation = np.zeros((n, 3))
         for k in range(3):
             translation = translation + rotation @ self._chain.translations[k]
-            motion = _rotation(self._chain.axes[k], q[:, k])
-            rotation = rotation @ self._chain.rotations[k] @ motion
-            frames.append((rotation, np.broadcast_to(translation, (len(q), 3))))
+            # R_parent P Rot(axis, q) = A + sin q (A K) + (1 - cos q) (A K^2), A = R_parent P
+            # (Rodrigues): (3N, 3) @ (3, 3) products instead of N small ones.
+            fixed = (rotation.reshape(3 * n, 3) @ self._chain.rotations[k]).reshape(n, 3, 3)
+            k1, k2 = self._skew[k]
+            s, c = np.sin(q[:, k])[:, None, None], np.cos(q[:, k])[:, None, None]
+            flat = fixed.reshape(3 * n, 3)
+            rotation = (
+                fixed + s * (flat @ k1).reshape(n, 3, 3) + (1.0 - c) * (flat @ k2).reshape(n, 3, 3)
+            )
+            frames.append((rotation, translation))
         return frames
 
     def forward(self, q: np.ndarray) -> np.ndarray:

@@ -1,0 +1,136 @@
+"""Benchmark: the kinematic term J_K of one 40 x 40 map and the closed-form IK, on one thread.
+
+Prints, with a reference measured in the same run:
+
+- ``kinematic_cost`` of one 40 x 40 map (the example patch at standing height, and flat ground),
+  against a per-cell loop over the same kernels; target <= 2 ms per map;
+- ``LegKinematics.inverse`` of 100,000 points, against Pinocchio's iterative (damped
+  least-squares) IK per point on a subset;
+- the workspace grid's build time (first use, then cached under ``data/cache/``).
+
+    python benchmarks/bench_kinematics.py [--repeats 100]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+from replicate.kinematics import kinematic_cost, leg_kinematics  # noqa: E402
+from replicate.kinematics.model import robot_model  # noqa: E402
+from replicate.kinematics.workspace import build_workspace, workspace_grid  # noqa: E402
+from replicate.terrain import example_patch  # noqa: E402
+
+TARGET_MS = 2.0
+STANDING_HIP_HEIGHT = 0.54  # [m]
+
+
+def median_seconds(fn: Callable[[], object], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def per_cell_loop(elevation: np.ndarray) -> np.ndarray:
+    """Reference: only the IK part of J_K, one cell at a time (a lower bound of a naive loop)."""
+    out = np.empty(elevation.shape)
+    sx, sy = elevation.shape
+    kin = leg_kinematics("LF")
+    x = (np.arange(sx) - (sx - 1) / 2) * 0.02
+    y = (np.arange(sy) - (sy - 1) / 2) * 0.02
+    for i in range(sx):
+        for j in range(sy):
+            p = kin.hip + np.array([[x[i], y[j], elevation[i, j] + kin.contact_offset]])
+            q, ok = kin.inverse(p)
+            out[i, j] = q[0, 0] if ok[0] else np.inf
+    return out
+
+
+def pinocchio_ik(points: np.ndarray, iterations: int = 100) -> np.ndarray:
+    """Reference IK: Pinocchio FK and frame Jacobian, damped least squares, per point."""
+    model = robot_model()
+    data = model.createData()
+    kin = leg_kinematics("LF")
+    frame = model.getFrameId("LF_FOOT")
+    cols = list(kin.q_index)
+    out = np.empty((len(points), 3))
+    for n, target in enumerate(points):
+        q = np.zeros(model.nq)
+        q[cols] = [-0.1, 0.7, -1.0]
+        for _ in range(iterations):
+            pin.framesForwardKinematics(model, data, q)
+            err = target - data.oMf[frame].translation
+            if np.linalg.norm(err) < 1e-9:
+                break
+            jac = pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL_WORLD_ALIGNED)[:3, cols]
+            q[cols] += jac.T @ np.linalg.solve(jac @ jac.T + 1e-6 * np.eye(3), err)
+        out[n] = q[cols]
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--repeats", type=int, default=100)
+    args = parser.parse_args()
+
+    t0 = time.perf_counter()
+    build_workspace()
+    build_s = time.perf_counter() - t0
+    workspace_grid()  # cached for what follows
+
+    patch = example_patch(np.random.default_rng(0), hip_height=STANDING_HIP_HEIGHT)
+    flat = np.full((40, 40), -STANDING_HIP_HEIGHT, dtype=np.float32)
+    kinematic_cost(patch)  # warm caches
+    ours_patch = median_seconds(lambda: kinematic_cost(patch), args.repeats)
+    ours_flat = median_seconds(lambda: kinematic_cost(flat), args.repeats)
+    loop = median_seconds(lambda: per_cell_loop(patch), 3)
+
+    kin = leg_kinematics("LF")
+    rng = np.random.default_rng(1)
+    q = rng.uniform(kin.lower_limits, kin.upper_limits, (100_000, 3))
+    points = kin.forward(q)
+    ik = median_seconds(lambda: kin.inverse(points), 10)
+    subset = points[:200]
+    ref = median_seconds(lambda: pinocchio_ik(subset), 1) / len(subset)
+    q_ref = pinocchio_ik(subset[:50])
+    converged = np.linalg.norm(kin.forward(q_ref) - subset[:50], axis=1) < 1e-6
+
+    infeasible = float(np.isinf(kinematic_cost(flat)).mean())
+    print(f"workspace grid build (1 cm voxels):          {build_s:.2f} s")
+    print(f"kinematic_cost, example patch 40 x 40:       median {ours_patch * 1e3:.3f} ms")
+    print(f"kinematic_cost, flat ground 40 x 40:         median {ours_flat * 1e3:.3f} ms")
+    print(f"per-cell loop (IK only, same patch):         median {loop * 1e3:.1f} ms")
+    print(f"ratio (loop / kinematic_cost):               {loop / ours_patch:.0f}x")
+    print(
+        f"target <= {TARGET_MS} ms per map: {'met' if ours_patch * 1e3 <= TARGET_MS else 'NOT met'}"
+    )
+    print(
+        f"inverse, 100,000 points:                     median {ik * 1e3:.1f} ms "
+        f"({ik / len(points) * 1e9:.0f} ns per point)"
+    )
+    print(
+        f"Pinocchio damped least-squares IK per point: {ref * 1e6:.0f} us "
+        f"(ratio {ref / (ik / len(points)):.0f}x; converged on {converged.mean():.0%}, "
+        "joint limits ignored)"
+    )
+    print(
+        f"infeasible cells on flat ground at standing height ({STANDING_HIP_HEIGHT} m): "
+        f"{infeasible:.1%}"
+    )
+
+
+if __name__ == "__main__":
+    main()
