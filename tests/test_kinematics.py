@@ -13,6 +13,7 @@ from replicate.kinematics import (
     kinematic_cost,
     kinematic_terms,
     leg_kinematics,
+    standing_pose,
     workspace_margin,
 )
 from replicate.kinematics.model import robot_model
@@ -247,3 +248,19 @@ def test_cost_decreases_with_the_margin():
     order = np.argsort(terms.margin[ok])
     assert np.all(np.diff(cost[ok][order]) <= 1e-12)
     assert cost[ok].max() <= 1.0 and cost[ok].min() > 0.0
+
+
+def test_standing_pose_is_read_from_the_srdf():
+    for leg in LEGS:
+        np.testing.assert_allclose(standing_pose(leg), STANDING[leg])
+
+
+def test_infeasible_reasons_partition_the_infeasible_cells():
+    elevation = _rough_map()
+    elevation[3, 3] = np.nan
+    terms = kinematic_terms(elevation)
+    reasons = terms.reasons()
+    stacked = np.stack(list(reasons.values()))
+    assert (stacked.sum(axis=0) <= 1).all()
+    np.testing.assert_array_equal(stacked.any(axis=0), ~terms.feasible)
+    assert reasons["missing"][3, 3]

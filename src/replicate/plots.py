@@ -184,3 +184,72 @@ def plot_cost_maps(
     axes[0].legend(loc="lower right", fontsize=7)
     fig.colorbar(im, ax=list(axes[1:]), location="bottom", shrink=0.5, label="smoothed $J_e$")
     return fig
+
+
+def plot_workspace_slices(
+    slices: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    labels: Mapping[str, tuple[str, str]],
+    marks: Mapping[str, tuple[float, float]] | None = None,
+) -> Figure:
+    """Workspace margin K_M (eq. 4) on planes of the hip frame; the border (K_M = 0) in black.
+
+    ``slices`` maps a title to ``(u, v, margin)`` from
+    :func:`replicate.kinematics.workspace.margin_slice`; ``labels`` gives its axis names;
+    ``marks`` an optional point per title (the standing foot).
+    """
+    fig, axes = plt.subplots(1, len(slices), figsize=(5.2 * len(slices), 4.6), layout="constrained")
+    axes = np.atleast_1d(axes)
+    limit = max(float(np.nanmax(np.abs(m))) for _, _, m in slices.values())
+    limit = min(limit, 0.2)
+    for ax, (title, (u, v, margin)) in zip(axes, slices.items(), strict=True):
+        im = ax.pcolormesh(u, v, margin, cmap="RdBu", vmin=-limit, vmax=limit, shading="auto")
+        ax.contour(u, v, margin, levels=[0.0], colors="k", linewidths=1.2)
+        if marks and title in marks:
+            ax.plot(*marks[title], "*", color="gold", markersize=12, markeredgecolor="k")
+        ax.set_aspect("equal")
+        ax.set_xlabel(labels[title][0])
+        ax.set_ylabel(labels[title][1])
+        ax.set_title(title)
+    fig.colorbar(im, ax=list(axes), label="workspace margin $K_M$ [m]")
+    return fig
+
+
+#: Colours of the reasons a foothold is kinematically infeasible.
+INFEASIBLE_COLOURS = {
+    "outside_workspace": "0.55",
+    "leg_collision": "tab:red",
+    "under_body": "tab:purple",
+    "missing": "k",
+}
+
+
+def plot_kinematic_maps(
+    maps: Mapping[str, tuple[np.ndarray, np.ndarray, Mapping[str, np.ndarray]]],
+    resolution: float = 0.02,
+) -> Figure:
+    """J_K (eq. 3) maps with every infeasible cell coloured by its reason.
+
+    ``maps`` maps a title to ``(elevation, J_K, reasons)``, where ``reasons`` maps the names of
+    :data:`INFEASIBLE_COLOURS` to boolean masks. Top row: the elevation; bottom row: J_K.
+    """
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    n = len(maps)
+    fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 8.4), layout="constrained", squeeze=False)
+    for k, (title, (elevation, cost, reasons)) in enumerate(maps.items()):
+        im = _top_down(axes[0, k], elevation, resolution, cmap="terrain")
+        fig.colorbar(im, ax=axes[0, k], shrink=0.8, label="height rel. hip [m]")
+        axes[0, k].set_title(title)
+        finite = np.where(np.isfinite(cost), cost, np.nan)
+        im = _top_down(axes[1, k], finite, resolution, cmap="viridis", vmin=0.0, vmax=1.0)
+        for reason, colour in INFEASIBLE_COLOURS.items():
+            mask = reasons.get(reason)
+            if mask is not None and mask.any():
+                overlay = np.where(mask, 1.0, np.nan)
+                _top_down(axes[1, k], overlay, resolution, cmap=ListedColormap([colour]))
+        axes[1, k].set_title(f"$J_K$, feasible {np.isfinite(cost).mean():.0%}")
+        fig.colorbar(im, ax=axes[1, k], shrink=0.8, label="$J_K$")
+    handles = [Patch(color=c, label=r.replace("_", " ")) for r, c in INFEASIBLE_COLOURS.items()]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles))
+    return fig

@@ -27,6 +27,7 @@ class Profile:
     resolution: float = 0.02  # [m] cell size of every elevation map
     patch_cells: int = 40  # [cells] side of the hip-centred patch (s_x = s_y = 40)
     hip_height: float = 0.5  # [m] hip above the ground for example patches
+    hip_shift: float = 0.06  # [m] up/down shift of the example patch for the J_K view
 
     # Foothold selection (eqs. 1, 2, 9)
     smoothing_cells: int = 5  # [cells] moving-average window (paper: 5 x 5)

@@ -7,7 +7,13 @@
 """
 
 from replicate.kinematics.cost import KinematicTerms, kinematic_cost, kinematic_terms
-from replicate.kinematics.model import LEGS, LegKinematics, anymal_c_urdf, leg_kinematics
+from replicate.kinematics.model import (
+    LEGS,
+    LegKinematics,
+    anymal_c_urdf,
+    leg_kinematics,
+    standing_pose,
+)
 from replicate.kinematics.workspace import workspace_margin
 
 __all__ = [
@@ -18,5 +24,6 @@ __all__ = [
     "kinematic_cost",
     "kinematic_terms",
     "leg_kinematics",
+    "standing_pose",
     "workspace_margin",
 ]

@@ -46,6 +46,26 @@ class KinematicTerms:
     def feasible(self) -> np.ndarray:
         return self.reachable & ~self.leg_collision & ~self.body_collision & ~self.missing
 
+    def cost(self, margin_scale: float = MARGIN_SCALE) -> np.ndarray:
+        """J_K (eq. 3): ``exp(-K_M / margin_scale)`` where feasible, ``inf`` elsewhere."""
+        if not math.isfinite(margin_scale) or margin_scale <= 0:
+            raise ValueError(f"margin_scale must be a positive length, got {margin_scale!r}")
+        margin = np.nan_to_num(self.margin, nan=0.0)
+        return np.where(self.feasible, np.exp(-np.maximum(margin, 0.0) / margin_scale), np.inf)
+
+    def reasons(self) -> dict[str, np.ndarray]:
+        """One reason per infeasible cell, first that applies: missing data, outside the
+        workspace, under the body, leg collision."""
+        outside = ~self.reachable & ~self.missing
+        body = self.body_collision & self.reachable & ~self.missing
+        leg = self.leg_collision & self.reachable & ~self.body_collision
+        return {
+            "missing": self.missing,
+            "outside_workspace": outside,
+            "under_body": body,
+            "leg_collision": leg,
+        }
+
 
 def _check_map(elevation: np.ndarray) -> np.ndarray:
     elevation = np.asarray(elevation)
@@ -113,9 +133,4 @@ def kinematic_cost(
     margin_scale : float
         Decay length of ``exp(-K_M / margin_scale)`` [m].
     """
-    if not math.isfinite(margin_scale) or margin_scale <= 0:
-        raise ValueError(f"margin_scale must be a positive length, got {margin_scale!r}")
-    terms = kinematic_terms(elevation, leg, resolution)
-    margin = np.nan_to_num(terms.margin, nan=0.0)
-    cost = np.exp(-np.maximum(margin, 0.0) / margin_scale)
-    return np.where(terms.feasible, cost, np.inf)
+    return kinematic_terms(elevation, leg, resolution).cost(margin_scale)

@@ -62,6 +62,35 @@ def anymal_c_urdf() -> Path:
     raise FileNotFoundError(f"example-robot-data {dist.version} has no {URDF_SUFFIX}")
 
 
+def anymal_c_srdf() -> Path:
+    """Path of ANYmal C's SRDF (next to the URDF in ``example-robot-data``)."""
+    path = anymal_c_urdf().parents[1] / "srdf" / "anymal.srdf"
+    if not path.is_file():
+        raise FileNotFoundError(f"no SRDF at {path}")
+    return path
+
+
+@functools.lru_cache(maxsize=1)
+def _srdf_standing() -> dict[str, float]:
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(anymal_c_srdf()).getroot()
+    for state in root.iter("group_state"):
+        if state.get("name") == "standing":
+            return {
+                j.get("name"): float(j.get("value"))
+                for j in state.iter("joint")
+                if j.get("name") != "root_joint"
+            }
+    raise ValueError(f"{anymal_c_srdf()} has no 'standing' group state")
+
+
+def standing_pose(leg: str) -> np.ndarray:
+    """The SRDF's ``standing`` joint angles ``(HAA, HFE, KFE)`` of a leg [rad]."""
+    pose = _srdf_standing()
+    return np.array([pose[f"{check_leg(leg)}_{j}"] for j in JOINTS])
+
+
 @functools.lru_cache(maxsize=1)
 def robot_model():
     """The Pinocchio model of ANYmal C (fixed base), built once per process."""
@@ -163,8 +192,8 @@ class LegKinematics:
             model.upperPositionLimit[ids[0] - 1],
         )
         sign = 1.0 if self.front else -1.0
-        hfe = sorted(sign * v for v in FRONT_HFE_LIMITS)
-        kfe = sorted(sign * v for v in FRONT_KFE_LIMITS)
+        hfe = sorted(sign * v + 0.0 for v in FRONT_HFE_LIMITS)  # + 0.0: no negative zero
+        kfe = sorted(sign * v + 0.0 for v in FRONT_KFE_LIMITS)
         self.lower_limits = np.array([haa_lower, hfe[0], kfe[0]])
         self.upper_limits = np.array([haa_upper, hfe[1], kfe[1]])
         for array in (self.lower_limits, self.upper_limits):

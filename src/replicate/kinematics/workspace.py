@@ -172,3 +172,39 @@ def workspace_margin(p: np.ndarray, leg: str = "LF") -> np.ndarray:
     kin = leg_kinematics(leg)
     p = check_points(p)
     return workspace_grid().margin(kin.to_reference(p - kin.hip))
+
+
+def margin_slice(
+    leg: str = "LF",
+    plane: str = "xz",
+    offset: float = 0.0,
+    half_width: float = 0.7,
+    step: float = 0.005,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The margin K_M on a plane of the leg's hip frame, for plotting.
+
+    Parameters
+    ----------
+    plane : {"xz", "xy"}
+        A vertical plane at ``y = offset`` or a horizontal one at ``z = offset`` (hip frame) [m].
+    half_width, step : float
+        Extent ``[-half_width, half_width]`` of both plane axes, and their step [m].
+
+    Returns
+    -------
+    u, v : ndarray, shape (n, n)
+        Plane coordinates (x and z, or x and y) [m].
+    margin : ndarray, shape (n, n)
+        K_M [m], positive inside the workspace.
+    """
+    if plane not in ("xz", "xy"):
+        raise ValueError(f"plane must be 'xz' or 'xy', got {plane!r}")
+    axis = np.arange(-half_width, half_width + step / 2, step)
+    u, v = np.meshgrid(axis, axis, indexing="ij")
+    fixed = np.full(u.size, offset)
+    if plane == "xz":
+        p_hip = np.stack([u.ravel(), fixed, v.ravel()], axis=1)
+    else:
+        p_hip = np.stack([u.ravel(), v.ravel(), fixed], axis=1)
+    kin = leg_kinematics(leg)
+    return u, v, workspace_margin(kin.hip + p_hip, leg).reshape(u.shape)
