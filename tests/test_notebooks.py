@@ -45,7 +45,13 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
     assert discover_notebooks(root)[0].id == "01"
     run_pipeline("smoke", only=["01"], root=root, progress=False)
     figures = root / "figures" / "smoke"
-    for name in ("fig03_foot_soles.png", "fig04_cost_maps.png", "design_space.png"):
+    for name in (
+        "fig03_foot_soles.png",
+        "fig04_cost_maps.png",
+        "design_space.png",
+        "workspace_margin.png",
+        "kinematic_cost_maps.png",
+    ):
         assert (figures / name).stat().st_size > 10_000
     numbers = json.loads((figures / "01_foot_model.json").read_text())
     choices = numbers["fig4"]["choices"]
@@ -55,6 +61,11 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
     cross = numbers["fig4"]["cross_cost"]
     for foot, row in cross.items():
         assert min(row, key=row.get) == foot, "each foot's own choice is its cheapest"
+    kin = numbers["kinematics"]
+    assert 0.05 < kin["standing_margin_m"] < 0.2
+    assert kin["standing_hip_height_m"] == pytest.approx(0.54, abs=0.01)
+    flat = kin["flat_ground_at_standing_height"]
+    assert flat["leg_collision_fraction"] == 0 and 0.2 < flat["feasible_fraction"] < 0.6
     assert numbers["metadata"]["seed"] == 0 and numbers["metadata"]["versions"]["numpy"]
     merged = json.loads((figures / "results.json").read_text())
     assert merged["01_foot_model"] == numbers and merged["notebook_seconds"]["01_foot_model"] > 0
