@@ -10,24 +10,19 @@ for 1,600 candidates and its baseline 0.5-2.5 ms per candidate.
 
 from __future__ import annotations
 
+from _common import median_seconds  # first: sets one BLAS thread before NumPy loads
+
+# isort: split
+import argparse
 import os
+import platform
+import tracemalloc
 
-# One thread: set before NumPy loads its BLAS.
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+import numpy as np
 
-import argparse  # noqa: E402
-import platform  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
-import tracemalloc  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from replicate.cost import terrain_cost  # noqa: E402
-from replicate.foot import BALL  # noqa: E402
-from replicate.terrain import example_patch  # noqa: E402
+from replicate.cost import terrain_cost
+from replicate.foot import BALL
+from replicate.terrain import example_patch
 
 TARGET_MS = 0.5
 
@@ -50,15 +45,6 @@ def lstsq_loop(elevation: np.ndarray, resolution: float = 0.02) -> np.ndarray:
             curvatures = 0.25 / 4.8 * (abs(BALL.cp - c[2]) + abs(BALL.cr - c[4]))
             cost[i, j] = 2.0 * j_f + slopes + curvatures
     return cost
-
-
-def median_seconds(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:

@@ -13,35 +13,22 @@ Prints, with a reference measured in the same run:
 
 from __future__ import annotations
 
-import os
+from _common import median_seconds  # first: sets one BLAS thread before NumPy loads
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+# isort: split
+import argparse
+import time
 
-import argparse  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+import numpy as np
+import pinocchio as pin
 
-import numpy as np  # noqa: E402
-import pinocchio as pin  # noqa: E402
-
-from replicate.kinematics import kinematic_cost, leg_kinematics  # noqa: E402
-from replicate.kinematics.model import robot_model  # noqa: E402
-from replicate.kinematics.workspace import build_workspace, workspace_grid  # noqa: E402
-from replicate.terrain import example_patch  # noqa: E402
+from replicate.kinematics import kinematic_cost, leg_kinematics
+from replicate.kinematics.model import robot_model
+from replicate.kinematics.workspace import build_workspace, workspace_grid
+from replicate.terrain import example_patch
 
 TARGET_MS = 2.0
 STANDING_HIP_HEIGHT = 0.54  # [m]
-
-
-def median_seconds(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def per_cell_loop(elevation: np.ndarray) -> np.ndarray:
