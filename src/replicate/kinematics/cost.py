@@ -37,7 +37,7 @@ class KinematicTerms:
 
     margin: np.ndarray  # K_M [m], NaN on missing cells
     reachable: np.ndarray  # IK within reach and joint limits
-    leg_collision: np.ndarray  # thigh/shank/drives below the terrain
+    leg_collision: np.ndarray  # a leg link below the terrain (checked off the body's footprint)
     body_collision: np.ndarray  # foothold under the body
     missing: np.ndarray  # NaN terrain cell
     q: np.ndarray  # (sx, sy, 3) IK configuration [rad], NaN where unreachable
@@ -101,14 +101,17 @@ def kinematic_terms(
     targets = kin.hip + np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)  # base frame
     q, reachable = kin.inverse(targets)
     margin = workspace_grid().margin(kin.to_reference(targets - kin.hip))
+    body = _under_body_map(kin.leg, shape, resolution)
+    # Legs are checked where it can matter: reachable footholds outside the body's footprint.
+    check = reachable & ~body.ravel() & ~missing.ravel()
     leg_hit = np.zeros(len(targets), dtype=bool)
-    if reachable.any():
-        leg_hit[reachable] = leg_terrain_collision(kin, q[reachable], elevation, resolution)
+    if check.any():
+        leg_hit[check] = leg_terrain_collision(kin, q[check], elevation, resolution)
     return KinematicTerms(
         margin=np.where(missing, np.nan, margin.reshape(shape)),
         reachable=reachable.reshape(shape) & ~missing,
         leg_collision=leg_hit.reshape(shape),
-        body_collision=_under_body_map(kin.leg, shape, resolution),
+        body_collision=body,
         missing=missing,
         q=q.reshape(*shape, 3),
     )
