@@ -15,15 +15,14 @@ the executed copy to open; the outputs of the notebooks before it are kept.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import os
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from replicate.environ import temporary_environ
 from replicate.paths import figures_dir, notebooks_dir, project_root, runs_dir
 from replicate.profiles import PROFILES, as_dict, get_profile
 from replicate.storage import atomic_write_json, read_json
@@ -94,20 +93,6 @@ def notebook_parameters(path: Path, profile_name: str) -> dict[str, Any]:
     return params
 
 
-@contextlib.contextmanager
-def _environment(**variables: str) -> Iterator[None]:
-    old = {k: os.environ.get(k) for k in variables}
-    os.environ.update(variables)
-    try:
-        yield
-    finally:
-        for key, value in old.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-
-
 def execute_notebook(
     notebook: Notebook, profile_name: str, root: Path, progress: bool = True
 ) -> Path:
@@ -118,7 +103,7 @@ def execute_notebook(
     out.parent.mkdir(parents=True, exist_ok=True)
     params = notebook_parameters(notebook.path, profile_name)
     try:
-        with _environment(REPLICATE_ROOT=str(root)):
+        with temporary_environ(REPLICATE_ROOT=str(root)):
             papermill.execute_notebook(
                 str(notebook.path),
                 str(out),

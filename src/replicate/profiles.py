@@ -33,13 +33,47 @@ class Profile:
     smoothing_cells: int = 5  # [cells] moving-average window (paper: 5 x 5)
     alpha_d_terrain: float = 0.15  # [1/m] distance weight on the analytic J_e scale (notebook 01)
 
+    # Dataset (Sec. IV-B): world map, samples, labels
+    world_cells: int = 600  # [cells] side of the square world map (12 m at 0.02 m)
+    dataset_patches: int = 1500  # patches per training foot (paper: N_map = 20,000)
+    unseen_patches: int = 200  # fresh patches labelled for the 12 unseen feet (test only)
+    shard_patches: int = 100  # patches per shard (a shard holds 13 labelled maps per patch)
+    calibration_patches: int = 200  # pilot patches that fix the quantisation range
+    hip_height_min: float = 0.42  # [m] hip above the patch's ground, lower end of the range
+    hip_height_max: float = 0.60  # [m] upper end (standing: 0.54)
+    alpha_k: float = 1.0  # weight of J_K in J_CNN (eq. 9)
+    alpha_e: float = 1.0  # weight of J_e in J_CNN (eq. 9)
+    dataset_workers: int = 2  # processes over shards (the result does not depend on it)
+
+    # Rebalancing (Algorithm 1, eq. 12)
+    n_classes: int = 17  # classes after merging, the infeasible class included (paper: 17)
+    class_weight_c: float = 1.1  # w_c of w_j = 1 / ln(w_c + p_j); the released weights fit 1.1
+
     # Figures
     figure_dpi: int = 150  # [dots per inch] PNG resolution
 
 
 DEFAULT = Profile()
-SMOKE = replace(DEFAULT, name="smoke", figure_dpi=60)
-PAPER = replace(DEFAULT, name="paper", figure_dpi=200)
+SMOKE = replace(
+    DEFAULT,
+    name="smoke",
+    figure_dpi=60,
+    world_cells=300,
+    dataset_patches=24,
+    unseen_patches=6,
+    shard_patches=8,
+    calibration_patches=16,
+)
+PAPER = replace(
+    DEFAULT,
+    name="paper",
+    figure_dpi=200,
+    dataset_patches=20_000,
+    unseen_patches=2_000,
+    shard_patches=500,
+    calibration_patches=1_000,
+    dataset_workers=16,
+)
 
 PROFILES: dict[str, Profile] = {p.name: p for p in (SMOKE, DEFAULT, PAPER)}
 

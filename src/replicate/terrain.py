@@ -100,3 +100,143 @@ def example_patch(
     h += np.where(back_right, roughness((size, size), rng, 0.006, 0.8), 0.0)
     h += roughness((size, size), rng, 0.0005, 1.0)  # sensor-like noise everywhere
     return (h - hip_height).astype(np.float32)
+
+
+#: Bounds of the world map (paper Sec. IV-B): highest obstacle and lowest point [m].
+WORLD_MAX_HEIGHT = 0.8
+WORLD_MIN_HEIGHT = -0.07
+#: Tile kinds of the world map, each a small generator below.
+TILE_KINDS = ("flat", "steps", "blocks", "hollows", "holes", "bumps", "rocks", "rough", "slope")
+
+
+def _tile_steps(x, y, rng):
+    """Terraces along a random axis: step heights 0.04-0.25 m, treads 0.3-0.8 m."""
+    u = x if rng.random() < 0.5 else y
+    u = u - u.min()
+    edges = np.cumsum(rng.uniform(0.3, 0.8, size=8))
+    heights = np.cumsum(rng.uniform(0.04, 0.25, size=8) * rng.choice([-1, 1], size=8))
+    level = np.searchsorted(edges, u)
+    return np.concatenate([[0.0], heights])[np.clip(level, 0, 8)]
+
+
+def _tile_blocks(x, y, rng):
+    """Boxes 0.1-0.8 m high, 0.2-0.8 m wide: obstacles a foot can only stand beside or on."""
+    h = np.zeros_like(x)
+    for _ in range(rng.integers(2, 6)):
+        cx, cy = rng.uniform(x.min(), x.max()), rng.uniform(y.min(), y.max())
+        wx, wy = rng.uniform(0.1, 0.4, size=2)
+        box = (np.abs(x - cx) < wx) & (np.abs(y - cy) < wy)
+        h = np.where(box, np.maximum(h, rng.uniform(0.1, WORLD_MAX_HEIGHT)), h)
+    return h
+
+
+def _scatter(x, y, rng, count, shape_fn):
+    h = np.zeros_like(x)
+    for _ in range(count):
+        centre = (rng.uniform(x.min(), x.max()), rng.uniform(y.min(), y.max()))
+        h = h + shape_fn(centre)
+    return h
+
+
+def _tile_hollows(x, y, rng):
+    """Paraboloid hollows 0.02-0.07 m deep, radii 0.08-0.3 m (curvatures 0.2-11 /m)."""
+    return _scatter(
+        x,
+        y,
+        rng,
+        rng.integers(6, 16),
+        lambda c: hollow(x, y, c, rng.uniform(0.08, 0.3), rng.uniform(0.02, 0.07)),
+    )
+
+
+def _tile_holes(x, y, rng):
+    """Flat-bottomed pits 0.03-0.07 m deep, radii 0.04-0.15 m."""
+
+    def pit(c):
+        r = rng.uniform(0.04, 0.15)
+        return np.where((x - c[0]) ** 2 + (y - c[1]) ** 2 < r**2, -rng.uniform(0.03, 0.07), 0.0)
+
+    return _scatter(x, y, rng, rng.integers(8, 20), pit)
+
+
+def _tile_bumps(x, y, rng):
+    """Paraboloid bumps and ridges 0.02-0.1 m high, radii 0.08-0.3 m."""
+    h = _scatter(
+        x,
+        y,
+        rng,
+        rng.integers(6, 14),
+        lambda c: bump(x, y, c, rng.uniform(0.08, 0.3), rng.uniform(0.02, 0.1)),
+    )
+    for _ in range(rng.integers(1, 4)):
+        h = h + ridge(
+            x, y, rng.uniform(x.min(), x.max()), rng.uniform(0.08, 0.2), rng.uniform(0.02, 0.08)
+        )
+    return h
+
+
+def _tile_rocks(x, y, rng):
+    """Many small rocks: bumps 0.02-0.15 m high, radii 0.03-0.12 m, some overlapping."""
+    return _scatter(
+        x,
+        y,
+        rng,
+        rng.integers(30, 70),
+        lambda c: bump(x, y, c, rng.uniform(0.03, 0.12), rng.uniform(0.02, 0.15)),
+    )
+
+
+def _tile_rough(x, y, rng):
+    return roughness(x.shape, rng, rng.uniform(0.005, 0.03), rng.uniform(0.5, 3.0))
+
+
+def _tile_slope(x, y, rng):
+    """A plane of gradient 0.1-0.5 (6-27 deg), rising from the tile's low corner."""
+    g = rng.uniform(0.1, 0.5) * np.array([np.cos(a := rng.uniform(0, 2 * np.pi)), np.sin(a)])
+    h = slope(x, y, (g[0], g[1]))
+    return h - h.min()
+
+
+_TILES = {
+    "flat": lambda x, y, rng: np.zeros_like(x),
+    "steps": _tile_steps,
+    "blocks": _tile_blocks,
+    "hollows": _tile_hollows,
+    "holes": _tile_holes,
+    "bumps": _tile_bumps,
+    "rocks": _tile_rocks,
+    "rough": _tile_rough,
+    "slope": _tile_slope,
+}
+
+
+def world_map(
+    rng: np.random.Generator, cells: int = 600, resolution: float = 0.02, tile_cells: int = 100
+) -> tuple[np.ndarray, np.ndarray]:
+    """The procedural world map the training patches are cut from (paper Sec. IV-B).
+
+    Square tiles of ``tile_cells`` (2 m), each of one kind of :data:`TILE_KINDS` (every kind
+    appears), with light sensor-like roughness everywhere; heights clipped to the paper's bounds
+    [``WORLD_MIN_HEIGHT``, ``WORLD_MAX_HEIGHT``] around the ground level 0.
+
+    Returns
+    -------
+    heights : ndarray, shape (cells, cells), float32
+        Heights above the ground [m], axis 0 = x.
+    kinds : ndarray, shape (cells // tile_cells, cells // tile_cells), int
+        Index into :data:`TILE_KINDS` of every tile.
+    """
+    if cells % tile_cells:
+        raise ValueError(f"world cells {cells} must be a multiple of tile_cells {tile_cells}")
+    n = cells // tile_cells
+    kinds = rng.permutation(np.resize(np.arange(len(TILE_KINDS)), n * n)).reshape(n, n)
+    heights = np.zeros((cells, cells))
+    x, y = grid((tile_cells, tile_cells), resolution)
+    for a in range(n):
+        for b in range(n):
+            tile = _TILES[TILE_KINDS[kinds[a, b]]](x, y, rng)
+            heights[
+                a * tile_cells : (a + 1) * tile_cells, b * tile_cells : (b + 1) * tile_cells
+            ] = tile
+    heights += roughness(heights.shape, rng, 0.001, 1.0)  # 1 mm: a filtered elevation map
+    return np.clip(heights, WORLD_MIN_HEIGHT, WORLD_MAX_HEIGHT).astype(np.float32), kinds

@@ -1,0 +1,175 @@
+"""Dataset shards on disk: atomic writes, SHA-256 checks, memory-mapped loading.
+
+A shard is a folder ``<out>/shards/<name>/`` of ``.npy`` arrays (:data:`ARRAYS`) and a
+``sha256.json`` of their hashes. It is written into a temporary folder and renamed into place, so
+it exists whole or not at all. :class:`Dataset` opens a synthesized dataset (its
+``metadata.json`` and shards) as memory maps: nothing is copied into RAM.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from replicate.storage import read_json
+
+ARRAYS = ("inputs", "feet", "labels", "patch_id", "split")
+SPLITS = ("train", "val", "test", "unseen")
+INFEASIBLE = 255  # label of an infeasible cell
+
+
+class CorruptShard(RuntimeError):
+    """A shard's files do not match their recorded SHA-256."""
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _shard_digest(files: dict[str, str]) -> str:
+    return hashlib.sha256("".join(files[k] for k in sorted(files)).encode()).hexdigest()
+
+
+def write_shard(folder: Path, name: str, arrays: dict[str, np.ndarray]) -> str:
+    """Write a shard into a temporary folder, then rename it into place; returns its SHA-256."""
+    final = folder / name
+    tmp = folder / f".{name}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    files = {}
+    for key in ARRAYS:
+        path = tmp / f"{key}.npy"
+        with open(path, "wb") as fh:
+            np.save(fh, arrays[key], allow_pickle=False)
+            fh.flush()
+            os.fsync(fh.fileno())
+        files[key] = _sha256(path)
+    digest = _shard_digest(files)
+    (tmp / "sha256.json").write_text(json.dumps({"files": files, "shard": digest}, indent=1))
+    if final.exists():  # a rebuild replaces the old copy
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    return digest
+
+
+def recorded_digest(folder: Path) -> str:
+    """The SHA-256 a shard recorded when it was written."""
+    return json.loads((folder / "sha256.json").read_text())["shard"]
+
+
+def digest_on_disk(folder: Path) -> str:
+    """SHA-256 of a shard's files as they are now."""
+    return _shard_digest({key: _sha256(folder / f"{key}.npy") for key in ARRAYS})
+
+
+def rebuild_command(profile: str, name: str) -> str:
+    return f"python -m replicate.dataset --profile {profile} --rebuild {name}"
+
+
+def verify_shard(out_dir: Path, name: str, recorded: str, profile: str) -> None:
+    """Raise :class:`CorruptShard` naming shard ``name`` if its files do not match ``recorded``."""
+    folder = out_dir / "shards" / name
+    try:
+        actual = digest_on_disk(folder)
+    except FileNotFoundError as err:
+        actual = f"missing file {Path(err.filename).name}"
+    if actual != recorded:
+        raise CorruptShard(
+            f"shard {name} in {out_dir} does not match its SHA-256 (recorded {recorded[:12]}..., "
+            f"found {actual[:24]}...); rebuild it with: {rebuild_command(profile, name)}"
+        )
+
+
+class ShardArrays:
+    """Memory-mapped arrays of an ordered list of shards, addressed by global row."""
+
+    def __init__(self, out_dir: str | Path, names: Sequence[str]) -> None:
+        self.out_dir = Path(out_dir)
+        self.names = list(names)
+        self._arrays = [
+            {
+                key: np.load(self.out_dir / "shards" / name / f"{key}.npy", mmap_mode="r")
+                for key in ARRAYS
+            }
+            for name in self.names
+        ]
+        sizes = np.array([len(a["labels"]) for a in self._arrays], dtype=np.int64)
+        self._offsets = np.concatenate([[0], np.cumsum(sizes)])
+
+    def __len__(self) -> int:
+        return int(self._offsets[-1])
+
+    def locate(self, i: int) -> tuple[int, int]:
+        """``(shard, row in shard)`` of global row ``i``."""
+        if not 0 <= i < len(self):
+            raise IndexError(f"row {i} out of range for {len(self)} rows")
+        shard = int(np.searchsorted(self._offsets, i, side="right") - 1)
+        return shard, i - int(self._offsets[shard])
+
+    def __getitem__(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(input (40, 40) float16, foot (2,) float32, label (40, 40) uint8)`` of row ``i``."""
+        shard, row = self.locate(int(i))
+        a = self._arrays[shard]
+        return a["inputs"][row], a["feet"][row], a["labels"][row]
+
+    def column(self, key: str) -> Iterator[np.ndarray]:
+        """The memory-mapped array ``key`` of each shard, in order."""
+        return (a[key] for a in self._arrays)
+
+    def rows(self, split: str) -> np.ndarray:
+        """Global row indices of ``split`` (``train``, ``val``, ``test`` or ``unseen``)."""
+        code = SPLITS.index(split)
+        parts = [
+            np.flatnonzero(np.asarray(s) == code) + off
+            for s, off in zip(self.column("split"), self._offsets[:-1], strict=True)
+        ]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+    def label_histogram(self, split: str | None = None) -> np.ndarray:
+        """Counts of each of the 256 label levels, ``(256,)`` int64, over a split or all rows."""
+        counts = np.zeros(256, dtype=np.int64)
+        code = None if split is None else SPLITS.index(split)
+        for labels, splits in zip(self.column("labels"), self.column("split"), strict=True):
+            sel = labels if code is None else labels[np.asarray(splits) == code]
+            counts += np.bincount(np.asarray(sel).ravel(), minlength=256)
+        return counts
+
+    def infeasible_fraction(self, split: str | None = None) -> float:
+        counts = self.label_histogram(split)
+        return float(counts[INFEASIBLE] / max(counts.sum(), 1))
+
+
+class Dataset(ShardArrays):
+    """A synthesized dataset (``metadata.json`` + shards), memory-mapped.
+
+    ``verify=True`` checks every shard against the SHA-256 in the metadata and raises
+    :class:`CorruptShard` naming the first that differs.
+    """
+
+    def __init__(self, out_dir: str | Path, verify: bool = False) -> None:
+        out_dir = Path(out_dir)
+        self.metadata: dict[str, Any] = read_json(out_dir / "metadata.json")
+        digests = self.metadata["shards"]
+        names = sorted(digests)
+        profile = self.metadata["config"]["profile"]
+        for name in names:
+            folder = out_dir / "shards" / name
+            if not folder.is_dir():
+                raise FileNotFoundError(
+                    f"shard {name} of {out_dir} is missing; rebuild it with: "
+                    f"{rebuild_command(profile, name)}"
+                )
+            if verify:
+                verify_shard(out_dir, name, digests[name], profile)
+        super().__init__(out_dir, names)
