@@ -56,7 +56,7 @@ from replicate.cost import (
 from replicate.environ import temporary_environ
 from replicate.foot import FLAT, FootShape, training_feet, unseen_feet
 from replicate.paths import data_dir
-from replicate.profiles import get_profile
+from replicate.profiles import Profile, get_profile
 from replicate.shards import (
     INFEASIBLE,
     SPLITS,
@@ -99,9 +99,9 @@ class DatasetConfig:
     version: int = field(default=DATASET_VERSION)
 
     @classmethod
-    def from_profile(cls, name: str, **overrides: Any) -> DatasetConfig:
-        """The dataset of profile ``name`` (``replicate.profiles``), with optional overrides."""
-        p = get_profile(name)
+    def from_profile(cls, profile: str | Profile, **overrides: Any) -> DatasetConfig:
+        """The dataset of a profile (its name or a :class:`~replicate.profiles.Profile`)."""
+        p = get_profile(profile) if isinstance(profile, str) else profile
         config = cls(
             profile=p.name,
             seed=p.seed,
@@ -404,6 +404,34 @@ def synthesize(
 
     write_metadata(out_dir, config, calibration, digests)
     return out_dir
+
+
+def _warm_task(_: int) -> None:
+    """Start-up work of a worker (imports, workspace grid), kept out of throughput timings."""
+    from replicate.kinematics.workspace import workspace_grid
+
+    workspace_grid()
+
+
+def measure_throughput(config: DatasetConfig, workers: int = 1, shards: int | None = None) -> float:
+    """Labelled maps per second of building training shards with ``workers`` warm processes.
+
+    Builds ``shards`` (default: two per worker) shards into a temporary folder; calibration and
+    process start-up are not timed.
+    """
+    import tempfile
+    import time
+
+    shards = shards or 2 * workers
+    names = config.shards()[: min(shards, -(-config.patches // config.shard_patches))]
+    calibration = calibrate(config)
+    with tempfile.TemporaryDirectory() as tmp:
+        with temporary_environ(**_WORKER_ENV), _pool(workers) as pool:
+            list(pool.map(_warm_task, range(workers)))
+            t0 = time.perf_counter()
+            done = list(pool.map(_shard_task, [(config, n, calibration, tmp) for n in names]))
+            seconds = time.perf_counter() - t0
+    return sum(rows for _, _, rows in done) / seconds
 
 
 def _shard_rows(config: DatasetConfig, name: str) -> int:

@@ -34,9 +34,7 @@ def _map_extent(shape: tuple[int, int], resolution: float) -> list[float]:
     return [y[0, 0] - h, y[0, -1] + h, x[0, 0] - h, x[-1, 0] + h]
 
 
-def _top_down(
-    ax: plt.Axes, image: np.ndarray, resolution: float, **kwargs
-) -> plt.cm.ScalarMappable:
+def top_down(ax: plt.Axes, image: np.ndarray, resolution: float, **kwargs) -> plt.cm.ScalarMappable:
     im = ax.imshow(image, origin="lower", extent=_map_extent(image.shape, resolution), **kwargs)
     ax.invert_xaxis()  # y points left
     ax.set_xlabel("y [m] (left)")
@@ -157,7 +155,7 @@ def plot_cost_maps(
     """
     n = len(costs)
     fig, axes = plt.subplots(1, n + 1, figsize=(4.2 * (n + 1), 4.4), layout="constrained")
-    im = _top_down(axes[0], elevation, resolution, cmap="terrain")
+    im = top_down(axes[0], elevation, resolution, cmap="terrain")
     fig.colorbar(im, ax=axes[0], location="bottom", shrink=0.8, label="height rel. hip [m]")
     axes[0].set_title("(a) elevation patch")
     finite = np.concatenate([c[np.isfinite(c)] for c in costs.values()])
@@ -167,7 +165,7 @@ def plot_cost_maps(
     for k, (name, cost) in enumerate(costs.items(), start=1):
         ax = axes[k]
         shown = np.where(np.isfinite(cost), cost, np.nan)
-        im = _top_down(ax, shown, resolution, cmap=cmap, vmin=0.0, vmax=vmax)
+        im = top_down(ax, shown, resolution, cmap=cmap, vmin=0.0, vmax=vmax)
         colour = FOOT_COLOURS.get(name, "tab:cyan")
         for target in (ax, axes[0]):
             target.add_patch(
@@ -238,16 +236,16 @@ def plot_kinematic_maps(
     n = len(maps)
     fig, axes = plt.subplots(2, n, figsize=(4.6 * n, 8.4), layout="constrained", squeeze=False)
     for k, (title, (elevation, cost, reasons)) in enumerate(maps.items()):
-        im = _top_down(axes[0, k], elevation, resolution, cmap="terrain")
+        im = top_down(axes[0, k], elevation, resolution, cmap="terrain")
         fig.colorbar(im, ax=axes[0, k], shrink=0.8, label="height rel. hip [m]")
         axes[0, k].set_title(title)
         finite = np.where(np.isfinite(cost), cost, np.nan)
-        im = _top_down(axes[1, k], finite, resolution, cmap="viridis", vmin=0.0, vmax=1.0)
+        im = top_down(axes[1, k], finite, resolution, cmap="viridis", vmin=0.0, vmax=1.0)
         for reason, colour in INFEASIBLE_COLOURS.items():
             mask = reasons.get(reason)
             if mask is not None and mask.any():
                 overlay = np.where(mask, 1.0, np.nan)
-                _top_down(axes[1, k], overlay, resolution, cmap=ListedColormap([colour]))
+                top_down(axes[1, k], overlay, resolution, cmap=ListedColormap([colour]))
         axes[1, k].set_title(f"$J_K$, feasible {np.isfinite(cost).mean():.0%}")
         fig.colorbar(im, ax=axes[1, k], shrink=0.8, label="$J_K$")
     handles = [Patch(color=c, label=r.replace("_", " ")) for r, c in INFEASIBLE_COLOURS.items()]

@@ -136,18 +136,56 @@ class ShardArrays:
         ]
         return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
-    def label_histogram(self, split: str | None = None) -> np.ndarray:
-        """Counts of each of the 256 label levels, ``(256,)`` int64, over a split or all rows."""
+    def _select(
+        self, shard: int, split: str | None, foot: tuple[float, float] | None
+    ) -> np.ndarray:
+        a = self._arrays[shard]
+        keep = np.ones(len(a["labels"]), dtype=bool)
+        if split is not None:
+            keep &= np.asarray(a["split"]) == SPLITS.index(split)
+        if foot is not None:
+            keep &= np.all(np.isclose(np.asarray(a["feet"]), foot, atol=1e-6), axis=1)
+        return keep
+
+    def label_histogram(
+        self, split: str | None = None, foot: tuple[float, float] | None = None
+    ) -> np.ndarray:
+        """Counts of each of the 256 label levels, ``(256,)`` int64, over the rows of a split
+        and/or a foot ``(C_p, C_r)`` (all rows by default)."""
         counts = np.zeros(256, dtype=np.int64)
-        code = None if split is None else SPLITS.index(split)
-        for labels, splits in zip(self.column("labels"), self.column("split"), strict=True):
-            sel = labels if code is None else labels[np.asarray(splits) == code]
-            counts += np.bincount(np.asarray(sel).ravel(), minlength=256)
+        for k, a in enumerate(self._arrays):
+            keep = self._select(k, split, foot)
+            counts += np.bincount(np.asarray(a["labels"][keep]).ravel(), minlength=256)
         return counts
 
-    def infeasible_fraction(self, split: str | None = None) -> float:
-        counts = self.label_histogram(split)
+    def infeasible_fraction(
+        self, split: str | None = None, foot: tuple[float, float] | None = None
+    ) -> float:
+        counts = self.label_histogram(split, foot)
         return float(counts[INFEASIBLE] / max(counts.sum(), 1))
+
+    def patches(
+        self, split: str, count: int, feet: dict[str, tuple[float, float]]
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The first ``count`` patches of ``split`` that carry every foot of ``feet``.
+
+        Returns the inputs ``(n, 40, 40)`` and, per foot name, its labels ``(n, 40, 40)``.
+        """
+        inputs, labels = [], {name: [] for name in feet}
+        for k, a in enumerate(self._arrays):
+            rows = {name: np.flatnonzero(self._select(k, split, f)) for name, f in feet.items()}
+            ids = [np.asarray(a["patch_id"])[r] for r in rows.values()]
+            common = ids[0]
+            for other in ids[1:]:
+                common = np.intersect1d(common, other)
+            for pid in common[: count - len(inputs)]:
+                for name, r in rows.items():
+                    row = r[np.asarray(a["patch_id"])[r] == pid][0]
+                    labels[name].append(np.asarray(a["labels"][row]))
+                inputs.append(np.asarray(a["inputs"][row]))
+            if len(inputs) >= count:
+                break
+        return np.stack(inputs), {name: np.stack(v) for name, v in labels.items()}
 
 
 class Dataset(ShardArrays):
