@@ -76,3 +76,23 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
     for path in sorted(figures.glob("*")):
         if path.name != "results.json":  # holds wall times
             assert path.read_bytes() == (again / "figures" / "smoke" / path.name).read_bytes()
+
+
+def test_notebooks_02_and_03_smoke_run_build_and_rebalance_the_dataset(tmp_path):
+    root = _copy_project(tmp_path)
+    run_pipeline("smoke", only=["02", "03"], root=root, progress=False)
+    figures = root / "figures" / "smoke"
+    dataset = json.loads((figures / "02_dataset_synthesis.json").read_text())["dataset"]
+    assert dataset["labelled_maps_per_second"] > 0
+    assert 0.2 < dataset["infeasible_fraction"] < 0.95
+    assert dataset["rows"]["unseen"] == 6 * 12
+    rebalancing = json.loads((figures / "03_rebalancing.json").read_text())["rebalancing"]
+    for key in ("raw_classes", "raw_sei", "classes", "sei", "mean_bin_width"):
+        assert key in rebalancing
+    assert rebalancing["classes"] == 17 and rebalancing["sei"] > rebalancing["raw_sei"]
+    assert rebalancing["sei_feasible"] > 0.9
+    classes = json.loads((root / "data" / "smoke" / "dataset" / "classes.json").read_text())
+    assert len(classes["weights"]) == 17 and classes["upper"][-1] == 255
+    assert (figures / "table1.csv").read_text().startswith(",Raw dataset")
+    for name in ("world_map.png", "sample_labels.png", "fig06_label_histograms.png"):
+        assert (figures / name).stat().st_size > 10_000
