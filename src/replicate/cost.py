@@ -33,6 +33,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import uniform_filter
 
 from replicate.foot import FootShape, _check_resolution
+from replicate.maps import check_elevation
 
 #: Order of the fitted coefficients along the last axis of :attr:`TerrainFit.coefficients`.
 COEFFICIENT_NAMES = ("c0", "cx1", "cx2", "cy1", "cy2")
@@ -138,22 +139,14 @@ def _fit_operator(
 
 
 def _check_elevation(elevation: np.ndarray, foot: FootShape, resolution: float) -> np.ndarray:
-    elevation = np.asarray(elevation)
-    if elevation.ndim != 2:
-        raise ValueError(f"elevation must be a 2-D map (sx, sy), got shape {elevation.shape}")
-    if elevation.size == 0:
-        raise ValueError(f"elevation map is empty, shape {elevation.shape}")
-    if not np.issubdtype(elevation.dtype, np.number) or np.iscomplexobj(elevation):
-        raise ValueError(f"elevation must hold real heights, got dtype {elevation.dtype}")
-    if np.isinf(elevation).any():
-        raise ValueError("elevation holds +-inf heights; mark missing cells with NaN instead")
+    elevation = check_elevation(elevation)
     nx, ny = foot.footprint_cells(resolution)
     if elevation.shape[0] < nx or elevation.shape[1] < ny:
         raise ValueError(
             f"the foot's footprint ({nx} x {ny} cells at {resolution} m) does not fit in the "
             f"{elevation.shape[0]} x {elevation.shape[1]} map"
         )
-    return elevation.astype(np.float64, copy=False)
+    return elevation
 
 
 def _windows(values: np.ndarray, foot: FootShape, resolution: float) -> np.ndarray:

@@ -26,7 +26,7 @@ from replicate.foot import _check_resolution
 from replicate.kinematics.collision import leg_terrain_collision, under_body
 from replicate.kinematics.model import check_leg, leg_kinematics
 from replicate.kinematics.workspace import workspace_grid
-from replicate.maps import grid
+from replicate.maps import check_elevation, grid
 
 MARGIN_SCALE = 0.05  # [m] length over which the kinematic cost decays
 
@@ -67,17 +67,6 @@ class KinematicTerms:
         }
 
 
-def _check_map(elevation: np.ndarray) -> np.ndarray:
-    elevation = np.asarray(elevation)
-    if elevation.ndim != 2 or elevation.size == 0:
-        raise ValueError(f"elevation must be a non-empty 2-D map (sx, sy), got {elevation.shape}")
-    if not np.issubdtype(elevation.dtype, np.number) or np.iscomplexobj(elevation):
-        raise ValueError(f"elevation must hold real heights, got dtype {elevation.dtype}")
-    if np.isinf(elevation).any():
-        raise ValueError("elevation holds +-inf heights; mark missing cells with NaN instead")
-    return elevation.astype(np.float64, copy=False)
-
-
 @functools.lru_cache(maxsize=16)
 def _under_body_map(leg: str, shape: tuple[int, int], resolution: float) -> np.ndarray:
     """Cells of a hip-centred map that lie under the body (depends on the grid only)."""
@@ -93,7 +82,7 @@ def kinematic_terms(
     """Workspace margin, reachability and collisions of every cell's foothold (eqs. 3, 4)."""
     kin = leg_kinematics(check_leg(leg))
     resolution = _check_resolution(resolution)
-    elevation = _check_map(elevation)
+    elevation = check_elevation(elevation)
     shape = elevation.shape
     x, y = grid(shape, resolution)
     missing = np.isnan(elevation)
