@@ -22,15 +22,16 @@ from replicate.foot import training_feet, unseen_feet
 from replicate.shards import SPLITS, CorruptShard, Dataset
 from replicate.terrain import TILE_KINDS, WORLD_MAX_HEIGHT, WORLD_MIN_HEIGHT, world_map
 
-# Small enough for CI: 9 training patches in 3 shards, 3 unseen patches in 1.
+
+@pytest.fixture(scope="module")
+def built(small_dataset) -> Path:
+    return small_dataset
+
+
+# The config of conftest's small_dataset: 9 training patches in 3 shards, 3 unseen patches in 1.
 SMALL = DatasetConfig.from_profile(
     "smoke", patches=9, unseen_patches=3, shard_patches=3, calibration_patches=6
 )
-
-
-@pytest.fixture(scope="module")
-def built(tmp_path_factory) -> Path:
-    return synthesize(SMALL, tmp_path_factory.mktemp("ds") / "one", workers=1, progress=False)
 
 
 def _hashes(path: Path) -> dict[str, str]:

@@ -53,3 +53,16 @@ def test_bad_shapes_raise():
         net(torch.zeros(2, 1, 40, 40), torch.zeros(2, 3))
     with pytest.raises(ValueError, match="multiple of 8"):
         FootholdNet(patch_cells=42)
+
+
+def test_optimised_inference_equals_eager():
+    from replicate.model import optimise_for_inference
+
+    torch.manual_seed(1)
+    net = FootholdNet().eval()
+    fast = optimise_for_inference(net)
+    x = torch.randn(5, 1, 40, 40) * 0.05 - 0.5
+    f = torch.tensor([[2.4, 2.4], [0.0, 0.0], [-2.4, 0.0], [1.2, -1.2], [0.6, 0.3]])
+    with torch.inference_mode():
+        torch.testing.assert_close(fast(x, f), net(x, f), atol=1e-4, rtol=0)
+        torch.testing.assert_close(fast(x[:1], f[:1]), net(x[:1], f[:1]), atol=1e-4, rtol=0)

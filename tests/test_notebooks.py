@@ -1,4 +1,4 @@
-"""The notebooks: committed clean, parameterised, and notebook 01 runs at the smoke profile."""
+"""The notebooks: committed clean, parameterised, and every one runs at the smoke profile."""
 
 from __future__ import annotations
 
@@ -78,9 +78,9 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
             assert path.read_bytes() == (again / "figures" / "smoke" / path.name).read_bytes()
 
 
-def test_notebooks_02_and_03_smoke_run_build_and_rebalance_the_dataset(tmp_path):
+def test_notebooks_02_to_05_smoke_run_build_train_and_evaluate(tmp_path):
     root = _copy_project(tmp_path)
-    run_pipeline("smoke", only=["02", "03"], root=root, progress=False)
+    run_pipeline("smoke", only=["02", "03", "04", "05"], root=root, progress=False)
     figures = root / "figures" / "smoke"
     dataset = json.loads((figures / "02_dataset_synthesis.json").read_text())["dataset"]
     assert dataset["labelled_maps_per_second"] > 0
@@ -94,5 +94,23 @@ def test_notebooks_02_and_03_smoke_run_build_and_rebalance_the_dataset(tmp_path)
     classes = json.loads((root / "data" / "smoke" / "dataset" / "classes.json").read_text())
     assert len(classes["weights"]) == 17 and classes["upper"][-1] == 255
     assert (figures / "table1.csv").read_text().startswith(",Raw dataset")
-    for name in ("world_map.png", "sample_labels.png", "fig06_label_histograms.png"):
+    training = json.loads((figures / "04_training.json").read_text())
+    assert training["network"]["parameters"] == 2_067_934
+    assert training["training"]["epochs_run"] == 2
+    assert (root / "data" / "smoke" / "model" / "best.pt").is_file()
+    network = json.loads((figures / "05_rmse_heatmap.json").read_text())["network"]
+    for key in ("parameters", "test", "rmse_by_foot", "regret"):
+        assert key in network
+    assert set(network["test"]) == {"accuracy", "rmse", "within_one", "miou"}
+    assert len(network["rmse_by_foot"]) == 25
+    assert sum(f["trained"] for f in network["rmse_by_foot"]) == 13
+    assert set(network["regret"]) == {"ball", "flat", "soft"}
+    for name in (
+        "world_map.png",
+        "sample_labels.png",
+        "fig06_label_histograms.png",
+        "fig07_training.png",
+        "fig08_rmse_heatmap.png",
+        "regret.png",
+    ):
         assert (figures / name).stat().st_size > 10_000

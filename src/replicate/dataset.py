@@ -118,6 +118,12 @@ class DatasetConfig:
         )
         return replace(config, **overrides)
 
+    @classmethod
+    def from_metadata(cls, metadata: dict[str, Any]) -> DatasetConfig:
+        """The config recorded in a dataset's ``metadata.json``."""
+        fields = {k: tuple(v) if isinstance(v, list) else v for k, v in metadata["config"].items()}
+        return cls(**fields)
+
     def __post_init__(self) -> None:
         if self.patches < 1 or self.shard_patches < 1 or self.unseen_patches < 0:
             raise ValueError("patches and shard_patches must be >= 1, unseen_patches >= 0")
@@ -155,6 +161,10 @@ class Calibration:
 
     normalisers: CostNormalisers
     cost_range: tuple[float, float]  # [J_lo, J_hi] mapped to levels 0 and 254
+
+    @classmethod
+    def from_metadata(cls, metadata: dict[str, Any]) -> Calibration:
+        return _calibration_from_json(metadata)
 
 
 # ----------------------------------------------------------------------------- sampling

@@ -44,3 +44,12 @@ def figures_dir(profile: str, root: Path | None = None) -> Path:
 def runs_dir(profile: str, root: Path | None = None) -> Path:
     """``runs/<profile>/``: the executed copies of the notebooks."""
     return (root or project_root()) / "runs" / profile
+
+
+def reference_dir(root: Path | None = None) -> Path:
+    """The authors' released reference files: ``$REPLICATE_REFERENCE``, else ``../shared/reference``
+    beside the project (comparison only, never training data)."""
+    env = os.environ.get("REPLICATE_REFERENCE")
+    if env:
+        return Path(env)
+    return (root or project_root()).parent / "shared" / "reference"

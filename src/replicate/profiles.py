@@ -49,6 +49,22 @@ class Profile:
     n_classes: int = 17  # classes after merging, the infeasible class included (paper: 17)
     class_weight_c: float = 1.1  # w_c of w_j = 1 / ln(w_c + p_j); the released weights fit 1.1
 
+    # Training (Table II; the default profile is CPU-sized, see replicate.train)
+    train_epochs: int = 14  # upper bound on epochs (paper: 400)
+    batch_size: int = 32  # (paper: 8; 32 doubles CPU throughput per sample)
+    learning_rate: float = 1e-3  # AdamW (paper: 5e-4)
+    weight_decay: float = 1e-4  # AdamW's decoupled weight decay (paper: 1e-4)
+    lr_schedule: str = "cosine"  # "cosine" over train_epochs, or "constant" (paper)
+    early_stopping_patience: int = 5  # epochs without a better validation loss
+    train_minutes: float = 22.0  # [min] wall-time budget; training stops after the epoch past it
+    train_rows_per_epoch: int = 0  # rows drawn per epoch (0: the whole training split)
+    ordinal_loss: bool = True  # multiply the loss by |argmax - label| + 1 (authors' code)
+
+    # Evaluation (eq. 13, Fig. 8, regret)
+    sweep_step: float = 0.6  # [1/m] step of the fine foot sweep over [-2.4, 2.4]^2
+    sweep_patches: int = 40  # test patches the sweep labels analytically
+    regret_patches: int = 200  # test patches of the foothold-regret study
+
     # Figures
     figure_dpi: int = 150  # [dots per inch] PNG resolution
 
@@ -63,6 +79,13 @@ SMOKE = replace(
     unseen_patches=6,
     shard_patches=8,
     calibration_patches=16,
+    train_epochs=2,
+    batch_size=8,
+    train_minutes=2.0,
+    train_rows_per_epoch=64,
+    sweep_step=1.2,
+    sweep_patches=2,
+    regret_patches=4,
 )
 PAPER = replace(
     DEFAULT,
@@ -73,6 +96,12 @@ PAPER = replace(
     shard_patches=500,
     calibration_patches=1_000,
     dataset_workers=16,
+    train_epochs=400,
+    batch_size=8,
+    learning_rate=5e-4,
+    lr_schedule="constant",
+    early_stopping_patience=30,
+    train_minutes=0.0,
 )
 
 PROFILES: dict[str, Profile] = {p.name: p for p in (SMOKE, DEFAULT, PAPER)}

@@ -101,7 +101,7 @@ class ClassTable:
             "cost_range": list(self.cost_range),
             "representative_levels": self.representative_levels.tolist(),
             "representative_costs": [
-                c if math.isfinite(c) else None for c in self.representative_costs
+                float(c) if math.isfinite(c) else None for c in self.representative_costs
             ],
         }
 

@@ -123,6 +123,27 @@ class ShardArrays:
         a = self._arrays[shard]
         return a["inputs"][row], a["feet"][row], a["labels"][row]
 
+    def gather(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(inputs, feet, labels)`` of global ``rows`` (any order), read from the memory maps."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if rows.size and (rows.min() < 0 or rows.max() >= len(self)):
+            raise IndexError(f"rows out of range for {len(self)} rows")
+        shard = np.searchsorted(self._offsets, rows, side="right") - 1
+        cells = self._arrays[0]["labels"].shape[1:] if self._arrays else (0, 0)
+        inputs = np.empty((len(rows), *cells), dtype=np.float16)
+        feet = np.empty((len(rows), 2), dtype=np.float32)
+        labels = np.empty((len(rows), *cells), dtype=np.uint8)
+        for k in np.unique(shard):
+            sel = np.flatnonzero(shard == k)
+            local = rows[sel] - self._offsets[k]
+            a = self._arrays[k]
+            inputs[sel], feet[sel], labels[sel] = (
+                a["inputs"][local],
+                a["feet"][local],
+                a["labels"][local],
+            )
+        return inputs, feet, labels
+
     def column(self, key: str) -> Iterator[np.ndarray]:
         """The memory-mapped array ``key`` of each shard, in order."""
         return (a[key] for a in self._arrays)

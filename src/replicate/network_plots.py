@@ -1,0 +1,97 @@
+"""Figures of the network notebooks: training curves (Fig. 7), the RMSE heatmap (Fig. 8), regret."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+
+def plot_training_curves(history: pd.DataFrame) -> Figure:
+    """Fig. 7: validation accuracy over epochs, and the training and validation losses."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
+    a.plot(history["epoch"], history["val_accuracy"], "o-", color="tab:blue")
+    a.set_xlabel("epoch")
+    a.set_ylabel("validation accuracy")
+    a.set_title("Fig. 7: validation accuracy")
+    a.grid(alpha=0.3)
+    b.plot(history["epoch"], history["train_loss"], "o-", label="training")
+    b.plot(history["epoch"], history["val_loss"], "o-", label="validation")
+    b.set_xlabel("epoch")
+    b.set_ylabel("loss (eq. 11, ordinal)")
+    b.legend()
+    b.grid(alpha=0.3)
+    return fig
+
+
+def plot_rmse_heatmap(
+    grid: Sequence[tuple[float, float, bool, float]],
+    sweep: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    limit: float = 2.4,
+) -> Figure:
+    """Fig. 8: RMSE (eq. 13, classes) over the (C_p, C_r) grid, trained (filled) and unseen
+    (open) feet marked; optionally the finer sweep ``(cp (n,), cr (m,), rmse (n, m))`` beside it."""
+    panels = 2 if sweep is not None else 1
+    fig, axes = plt.subplots(
+        1, panels, figsize=(5.2 * panels, 4.6), layout="constrained", squeeze=False
+    )
+    values = np.array([g[3] for g in grid])
+    vmax = max(1.0, float(np.nanmax(values)))
+    if sweep is not None:
+        vmax = max(vmax, float(np.nanmax(sweep[2])))
+    ax = axes[0, 0]
+    cps = sorted({g[0] for g in grid})
+    crs = sorted({g[1] for g in grid})
+    image = np.full((len(cps), len(crs)), np.nan)
+    for cp, cr, _, value in grid:
+        image[cps.index(cp), crs.index(cr)] = value
+    step = cps[1] - cps[0] if len(cps) > 1 else 1.0
+    extent = [crs[0] - step / 2, crs[-1] + step / 2, cps[0] - step / 2, cps[-1] + step / 2]
+    im = ax.imshow(image, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=vmax)
+    for cp, cr, trained, value in grid:
+        ax.scatter(cr, cp, s=40, marker="o", facecolors="w" if trained else "none", edgecolors="w")
+        ax.text(
+            cr, cp - 0.3 * step, f"{value:.2f}", ha="center", va="center", color="w", fontsize=7
+        )
+    ax.set_xlabel("$C_r$ [1/m]")
+    ax.set_ylabel("$C_p$ [1/m]")
+    ax.set_title("RMSE per foot (filled: trained, open: unseen)")
+    if sweep is not None:
+        cp, cr, rmse = sweep
+        ax2 = axes[0, 1]
+        s = cp[1] - cp[0]
+        ax2.imshow(
+            rmse,
+            origin="lower",
+            extent=[cr[0] - s / 2, cr[-1] + s / 2, cp[0] - s / 2, cp[-1] + s / 2],
+            cmap="viridis",
+            vmin=0,
+            vmax=vmax,
+        )
+        ax2.set_xlabel("$C_r$ [1/m]")
+        ax2.set_ylabel("$C_p$ [1/m]")
+        ax2.set_title("finer sweep (analytic labels, fewer patches)")
+        for x in np.arange(-limit, limit + 1e-9, 1.2):
+            ax2.axvline(x, color="w", lw=0.3, alpha=0.5)
+            ax2.axhline(x, color="w", lw=0.3, alpha=0.5)
+    fig.colorbar(im, ax=list(axes.ravel()), label="RMSE [classes]")
+    return fig
+
+
+def plot_regret(regrets: Mapping[str, np.ndarray], distances: Mapping[str, np.ndarray]) -> Figure:
+    """Distributions of the foothold regret [levels] and of the choice distance [m] per foot."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
+    for name, values in regrets.items():
+        finite = values[np.isfinite(values)]
+        a.hist(finite, bins=30, histtype="step", label=name)
+    a.set_xlabel("regret [cost levels]")
+    a.set_ylabel("patches")
+    a.legend()
+    for name, values in distances.items():
+        b.hist(values[np.isfinite(values)], bins=30, histtype="step", label=name)
+    b.set_xlabel("distance between CNN and analytic footholds [m]")
+    b.legend()
+    return fig

@@ -1,0 +1,120 @@
+"""Training: the loss, a tiny overfit, checkpoints (round trip, resume, corruption)."""
+
+from __future__ import annotations
+
+import pickle
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from replicate.model import FootholdNet
+from replicate.rebalance import ClassTable
+from replicate.shards import Dataset
+from replicate.storage import read_json
+from replicate.train import (
+    Batches,
+    CheckpointError,
+    TrainConfig,
+    load_checkpoint,
+    model_from_checkpoint,
+    train,
+    weighted_loss,
+)
+
+TINY = TrainConfig(epochs=2, batch_size=8, rows_per_epoch=16, minutes=0.0, lr_schedule="cosine")
+
+
+def test_weighted_loss_is_eq11_with_the_ordinal_factor():
+    logits = torch.tensor([[[[2.0]], [[0.0]], [[-1.0]]]])  # (1, 3, 1, 1): argmax 0
+    target = torch.tensor([[[2]]])
+    weights = torch.tensor([1.0, 2.0, 3.0])
+    nll = -torch.log_softmax(logits, 1)[0, 2, 0, 0]
+    assert torch.isclose(weighted_loss(logits, target, weights, ordinal=False), nll)
+    # One pixel: the weights cancel in eq. 11's normalisation, the ordinal factor too.
+    assert torch.isclose(weighted_loss(logits, target, weights, ordinal=True), nll)
+    two = torch.tensor([[[[2.0, 0.0]], [[0.0, 3.0]], [[-1.0, 0.0]]]])  # (1, 3, 1, 2)
+    y = torch.tensor([[[2, 1]]])
+    lp = torch.log_softmax(two, 1)
+    w = torch.tensor([3.0 * (2 + 1), 2.0 * (0 + 1)])  # class weight x (|argmax - y| + 1)
+    expected = -(w[0] * lp[0, 2, 0, 0] + w[1] * lp[0, 1, 0, 1]) / w.sum()
+    assert torch.isclose(weighted_loss(two, y, weights, ordinal=True), expected)
+
+
+def test_a_tiny_overfit_halves_the_loss(small_dataset):
+    data = Dataset(small_dataset)
+    classes = read_json(small_dataset / "classes.json")
+    table = ClassTable.from_dict(classes)
+    batches = Batches(data, "train", table)
+    x, f, y = batches.batch(batches.rows[:16], torch.device("cpu"))
+    weights = torch.tensor(classes["weights"], dtype=torch.float32)
+    torch.manual_seed(0)
+    model = FootholdNet(num_classes=table.n_classes, dropout=0.0)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=2e-3)
+    losses = []
+    for _ in range(80):
+        optimiser.zero_grad()
+        loss = weighted_loss(model(x, f), y, weights)
+        loss.backward()
+        optimiser.step()
+        losses.append(float(loss))
+    assert min(losses[-5:]) < 0.5 * losses[0]
+
+
+def test_checkpoint_round_trip_and_resume_equal_an_uninterrupted_run(small_dataset, tmp_path):
+    straight = train(small_dataset, tmp_path / "a", TINY, device="cpu", progress=False)
+    train(small_dataset, tmp_path / "b", TINY, device="cpu", progress=False, stop_after_epochs=1)
+    first = load_checkpoint(tmp_path / "b" / "last.pt")
+    assert first["epoch"] == 0 and not first["finished"]
+    train(small_dataset, tmp_path / "b", TINY, device="cpu", progress=False, resume=True)
+    a = load_checkpoint(tmp_path / "a" / "last.pt")
+    b = load_checkpoint(tmp_path / "b" / "last.pt")
+    assert a["epoch"] == b["epoch"] == 1
+    for key, value in a["model_state"].items():
+        assert torch.equal(value, b["model_state"][key]), key
+    assert [h["val_loss"] for h in a["history"]] == [h["val_loss"] for h in b["history"]]
+    # Round trip: the loaded network is the saved one, bit for bit.
+    model = model_from_checkpoint(load_checkpoint(straight))
+    saved = load_checkpoint(straight)["model_state"]
+    for key, value in model.state_dict().items():
+        assert torch.equal(value, saved[key])
+    ckpt = load_checkpoint(straight)
+    assert ckpt["class_table"]["upper"][-1] == 255 and ckpt["normalisers"]["cx2"] > 0
+    assert (tmp_path / "a" / "history.csv").read_text().startswith("epoch,train_loss")
+    # Another config never resumes a run silently.
+    with pytest.raises(ValueError, match="another dataset or config"):
+        train(
+            small_dataset,
+            tmp_path / "a",
+            replace(TINY, learning_rate=1e-2),
+            device="cpu",
+            progress=False,
+        )
+
+
+class _Foreign:
+    def __reduce__(self):
+        return (print, ("this would run on load",))
+
+
+def test_corrupt_or_foreign_checkpoints_give_a_clear_error(small_dataset, tmp_path):
+    good = train(
+        small_dataset, tmp_path / "m", replace(TINY, epochs=1), device="cpu", progress=False
+    )
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(good.read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match="truncated or foreign"):
+        load_checkpoint(truncated)
+    foreign = tmp_path / "foreign.pt"
+    with open(foreign, "wb") as fh:
+        pickle.dump(_Foreign(), fh)
+    with pytest.raises(CheckpointError):
+        load_checkpoint(foreign)
+    other = tmp_path / "other.pt"
+    torch.save({"weights": torch.zeros(3)}, other)
+    with pytest.raises(CheckpointError, match="not a"):
+        load_checkpoint(other)
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+    assert np.isfinite(load_checkpoint(good)["best"]["val_loss"])
