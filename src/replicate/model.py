@@ -189,4 +189,8 @@ def optimise_for_inference(model: FootholdNet, batch_size: int = 1) -> torch.jit
         traced = torch.jit.trace(model, example, check_trace=False)
         # freeze folds BatchNorm into the convolutions; optimize_for_inference's MKL-DNN layouts
         # were slower at batch 1 here (10.1 vs 6.8 ms), so they are left out.
-        return torch.jit.freeze(traced)
+        frozen = torch.jit.freeze(traced)
+    with torch.inference_mode():
+        for _ in range(3):  # TorchScript profiles, then optimises, on its first calls (seconds)
+            frozen(*example)
+    return frozen

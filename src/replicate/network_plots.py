@@ -95,3 +95,53 @@ def plot_regret(regrets: Mapping[str, np.ndarray], distances: Mapping[str, np.nd
     b.set_xlabel("distance between CNN and analytic footholds [m]")
     b.legend()
     return fig
+
+
+def plot_planner_choices(
+    patches: np.ndarray,
+    choices: Mapping[tuple[str, str], list[tuple[int, int]]],
+    nominal: tuple[int, int],
+    resolution: float = 0.02,
+    count: int = 3,
+) -> Figure:
+    """Fig. 9-style: patches (rows) by foot (columns), each planner's foothold marked."""
+    from replicate.plots import top_down
+
+    planners = sorted({p for p, _ in choices})
+    feet = list(dict.fromkeys(f for _, f in choices))
+    markers = dict(zip(planners, ["o", "s", "^", "D"], strict=False))
+    colours = dict(zip(planners, ["tab:red", "tab:blue", "tab:green", "tab:orange"], strict=False))
+    n = min(count, len(patches))
+    fig, axes = plt.subplots(
+        n, len(feet), figsize=(3.6 * len(feet), 3.4 * n), layout="constrained", squeeze=False
+    )
+    half = (patches.shape[1] - 1) / 2
+    for r in range(n):
+        for c, foot in enumerate(feet):
+            ax = axes[r, c]
+            top_down(ax, patches[r].astype(np.float32), resolution, cmap="terrain")
+            ax.plot(
+                (nominal[1] - half) * resolution,
+                (nominal[0] - half) * resolution,
+                "+",
+                color="k",
+                markersize=12,
+            )
+            for p in planners:
+                i, j = choices[(p, foot)][r]
+                ax.plot(
+                    (j - half) * resolution,
+                    (i - half) * resolution,
+                    markers[p],
+                    color=colours[p],
+                    markerfacecolor="none",
+                    markersize=9,
+                    mew=2,
+                    label=p if (r, c) == (0, 0) else None,
+                )
+            if r == 0:
+                ax.set_title(f"{foot} foot")
+            ax.set_xlabel("")
+            ax.set_ylabel("")
+    fig.legend(loc="outside lower center", ncols=len(planners) + 1)
+    return fig

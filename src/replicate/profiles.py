@@ -64,6 +64,8 @@ class Profile:
     sweep_step: float = 0.6  # [1/m] step of the fine foot sweep over [-2.4, 2.4]^2
     sweep_patches: int = 40  # test patches the sweep labels analytically
     regret_patches: int = 200  # test patches of the foothold-regret study
+    offline_patches: int = 60  # test patches of the offline planner comparison
+    latency_repeats: int = 30  # timed calls per planner and map
 
     # Figures
     figure_dpi: int = 150  # [dots per inch] PNG resolution
@@ -86,6 +88,8 @@ SMOKE = replace(
     sweep_step=1.2,
     sweep_patches=2,
     regret_patches=4,
+    offline_patches=3,
+    latency_repeats=3,
 )
 PAPER = replace(
     DEFAULT,

@@ -1,0 +1,379 @@
+"""Foothold planners with one interface: the paper's CNN planner, the exact analytic oracle it
+approximates, and the point-contact baseline it is compared against (paper Sec. III, IV-A, VI).
+
+``plan(elevation, nominal, foot, leg="LF") -> FootholdChoice`` for a hip-centred map (heights
+relative to the hip, NaN = missing), the nominal foothold's cell ``(i, j)`` and a foot. Legs other
+than LF are planned on the mirrored map (y flipped for right legs, x for hind legs; design.md) and
+the choice is mirrored back, for all three planners alike.
+
+- :class:`CnnPlanner`: class probabilities -> expected cost from the class table's representative
+  levels -> 5 x 5 moving average -> + ``a_d |p - p_n|`` (a_d = 35 per metre on the 0-255 scale) ->
+  argmin over feasible cells (the most likely class is not the infeasible one).
+- :class:`OraclePlanner`: the same pipeline on the exact ``J_CNN = a_K J_K + a_e J_e`` on the same
+  scale (the dataset's calibration), not rounded to levels.
+- :class:`BaselinePlanner`: the point-contact planner of design.md (free_gait / traversability
+  estimation): smoothing, PCA normals, slope and roughness score, spiral search for the first disc
+  wholly traversable; it ignores the foot shape, as the paper's baseline does.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+from replicate.cost import CostNormalisers, CostWeights, cost_from_fit, fit_terrain, smooth_cost
+from replicate.cost import distance_cost as _distance
+from replicate.foot import FLAT, FootShape
+from replicate.kinematics import kinematic_cost, leg_kinematics
+from replicate.kinematics.model import MIRROR, check_leg
+from replicate.maps import check_elevation, grid
+from replicate.rebalance import ClassTable
+
+ALPHA_D = 35.0  # [levels per metre] eq. 2's weight on the 0-255 cost scale (paper)
+SMOOTHING = 5  # [cells] the paper's moving average
+
+
+@dataclass(frozen=True)
+class FootholdChoice:
+    """A planner's answer, in the map frame of the leg (hip-centred, heights relative to it)."""
+
+    index: tuple[int, int]  # (i, j) cell of the foothold
+    position: tuple[float, float, float]  # (x, y, z) [m]
+    cost: float  # the planner's total cost there (its own scale); inf if none was feasible
+    cost_map: np.ndarray  # (sx, sy) the planner's cost before the distance term
+    feasible: bool  # whether any feasible cell existed (False: the nominal is returned)
+
+
+def cell_position(index, shape: tuple[int, int], resolution: float):
+    """``(x, y)`` [m] of a cell's centre (or of arrays of cells) in the hip-centred map frame."""
+    i, j = index
+    return (i - (shape[0] - 1) / 2) * resolution, (j - (shape[1] - 1) / 2) * resolution
+
+
+def position_cell(
+    xy: tuple[float, float], shape: tuple[int, int], resolution: float
+) -> tuple[int, int]:
+    """The cell holding map-frame position ``(x, y)`` [m]; ``ValueError`` outside the map."""
+    i = round(xy[0] / resolution + (shape[0] - 1) / 2)
+    j = round(xy[1] / resolution + (shape[1] - 1) / 2)
+    if not (0 <= i < shape[0] and 0 <= j < shape[1]):
+        raise ValueError(f"position {xy} lies outside the {shape[0]} x {shape[1]} map")
+    return i, j
+
+
+def _check_nominal(nominal: tuple[int, int], shape: tuple[int, int]) -> tuple[int, int]:
+    try:
+        i, j = (int(v) for v in nominal)
+    except (TypeError, ValueError):
+        raise ValueError(f"nominal must be a cell index (i, j), got {nominal!r}") from None
+    if not (0 <= i < shape[0] and 0 <= j < shape[1]):
+        raise ValueError(f"nominal {(i, j)} lies outside the {shape[0]} x {shape[1]} map")
+    return i, j
+
+
+def _mirror(array: np.ndarray, leg: str) -> np.ndarray:
+    """Map (or stack of maps, last two axes) of ``leg`` seen as the LF leg's, and back."""
+    mx, my = MIRROR[leg]
+    return array[..., ::mx, ::my]
+
+
+def _mirror_index(index: tuple[int, int], shape: tuple[int, int], leg: str) -> tuple[int, int]:
+    mx, my = MIRROR[leg]
+    i, j = index
+    return (i if mx > 0 else shape[0] - 1 - i, j if my > 0 else shape[1] - 1 - j)
+
+
+class _Planner:
+    """Shared plan(): mirror to LF, cost map, smoothing, distance term, argmin, mirror back."""
+
+    resolution: float = 0.02
+    alpha_d: float = ALPHA_D
+
+    def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:  # LF frame
+        raise NotImplementedError
+
+    def plan(
+        self, elevation: np.ndarray, nominal: tuple[int, int], foot: FootShape, leg: str = "LF"
+    ) -> FootholdChoice:
+        elevation = check_elevation(elevation)
+        check_leg(leg)
+        nominal = _check_nominal(nominal, elevation.shape)
+        ref_map = _mirror(elevation, leg)
+        ref_nominal = _mirror_index(nominal, elevation.shape, leg)
+        cost = self.cost_map(ref_map, foot)
+        total = smooth_cost(cost, SMOOTHING) + _distance(
+            cost.shape, ref_nominal, self.alpha_d, self.resolution
+        )
+        return self._choice(elevation, _mirror(cost, leg), _mirror(total, leg), nominal)
+
+    def _choice(
+        self, elevation: np.ndarray, cost: np.ndarray, total: np.ndarray, nominal: tuple[int, int]
+    ) -> FootholdChoice:
+        feasible = bool(np.isfinite(total).any())
+        index = divmod(int(np.argmin(total)), total.shape[1]) if feasible else nominal
+        x, y = cell_position(index, elevation.shape, self.resolution)
+        return FootholdChoice(
+            index=index,
+            position=(x, y, float(elevation[index])),
+            cost=float(total[index]) if feasible else math.inf,
+            cost_map=cost,
+            feasible=feasible,
+        )
+
+
+class OraclePlanner(_Planner):
+    """The exact analytic planner: ``J_CNN`` (eq. 9) on the network's 0-254 scale."""
+
+    def __init__(
+        self,
+        normalisers: CostNormalisers | None = None,
+        cost_range: tuple[float, float] = (0.0, 5.0),
+        alpha_k: float = 1.0,
+        alpha_e: float = 1.0,
+        resolution: float = 0.02,
+        alpha_d: float = ALPHA_D,
+    ) -> None:
+        self.normalisers = normalisers or CostNormalisers()
+        self.cost_range = cost_range
+        self.alpha_k, self.alpha_e = alpha_k, alpha_e
+        self.resolution, self.alpha_d = resolution, alpha_d
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path) -> OraclePlanner:
+        """The oracle on the scale of a trained network (its dataset's calibration)."""
+        from replicate.train import load_checkpoint
+
+        ckpt = load_checkpoint(path)
+        return cls(CostNormalisers(**ckpt["normalisers"]), tuple(ckpt["cost_range"]))
+
+    def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
+        j_k = kinematic_cost(elevation, "LF", self.resolution)
+        fit = fit_terrain(elevation, FLAT, self.resolution)
+        j_e = cost_from_fit(fit, foot, CostWeights(), self.normalisers)
+        joint = self.alpha_k * j_k + self.alpha_e * j_e
+        lo, hi = self.cost_range
+        return np.where(np.isfinite(joint), np.clip((joint - lo) / (hi - lo), 0, 1) * 254, np.inf)
+
+
+class CnnPlanner(_Planner):
+    """The paper's planner: the network's expected cost, smoothed, plus the distance term."""
+
+    def __init__(
+        self,
+        model: torch.nn.Module,
+        table: ClassTable,
+        resolution: float = 0.02,
+        alpha_d: float = ALPHA_D,
+        patch_cells: int = 40,
+        eager: torch.nn.Module | None = None,
+    ) -> None:
+        self.model = model.eval()
+        self.eager = eager  # the eager network behind an optimised ``model``, when known
+        self.table = table
+        self.levels = torch.tensor(table.representative_levels, dtype=torch.float32)
+        self.resolution, self.alpha_d, self.patch_cells = resolution, alpha_d, patch_cells
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, optimise: bool = True) -> CnnPlanner:
+        """A planner from a ``best.pt``; ``optimise`` freezes the network for fast inference."""
+        from replicate.model import optimise_for_inference
+        from replicate.train import load_checkpoint, model_from_checkpoint
+
+        ckpt = load_checkpoint(path)
+        model = model_from_checkpoint(ckpt)
+        table = ClassTable.from_dict(ckpt["class_table"])
+        net = optimise_for_inference(model) if optimise else model
+        return cls(net, table, patch_cells=model.config.patch_cells, eager=model)
+
+    def cost_maps(self, elevations: np.ndarray, feet: Sequence[FootShape]) -> np.ndarray:
+        """Batched expected-cost maps ``(N, 40, 40)`` of N maps (LF frame), one foot each; ``inf``
+        where the infeasible class is the most likely or the cell is missing."""
+        maps = np.asarray(elevations, dtype=np.float32)
+        n = self.patch_cells
+        if maps.ndim != 3 or maps.shape[1:] != (n, n):
+            raise ValueError(f"the network takes {n} x {n} maps, got shape {maps.shape[1:]}")
+        if len(feet) != len(maps):
+            raise ValueError(f"{len(maps)} maps but {len(feet)} feet")
+        for foot in feet:
+            if not foot.within_trained_range:
+                warnings.warn(
+                    f"foot (C_p, C_r) = ({foot.cp}, {foot.cr}) lies outside the trained range "
+                    "[-2.4, 2.4]^2: the network is extrapolating",
+                    stacklevel=3,
+                )
+        missing = np.isnan(maps)
+        filled = np.where(missing, np.nanmedian(maps, axis=(1, 2), keepdims=True), maps)
+        filled = np.nan_to_num(filled, nan=0.0)
+        x = torch.from_numpy(filled)[:, None]
+        f = torch.tensor([[foot.cp, foot.cr] for foot in feet], dtype=torch.float32)
+        with torch.inference_mode():
+            p = torch.softmax(self.model(x, f), dim=1)
+            expected = torch.einsum("nchw,c->nhw", p, self.levels).numpy().astype(np.float64)
+            infeasible = (p.argmax(dim=1) == self.table.n_classes - 1).numpy()
+        return np.where(infeasible | missing, np.inf, expected)
+
+    def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
+        return self.cost_maps(elevation[None], [foot])[0]
+
+
+@dataclass(frozen=True)
+class BaselineConfig:
+    """The point-contact planner's public configuration (design.md, "Planners")."""
+
+    smoothing_radius: float = 0.06  # [m] elevation_smooth: mean of valid cells within it
+    normal_radius: float = 0.05  # [m] PCA normals over the points within it
+    critical_slope: float = 0.6  # [rad]
+    critical_roughness: float = 0.1  # [m]
+    score_threshold: float = 0.5
+    search_radius: float = 0.175  # [m] spiral search around the nominal foothold
+    disc_radius: float = 0.045  # [m] a foothold's disc must be wholly traversable
+    height_offset: float = 0.01  # [m] added to the disc's mean elevation
+    step_filter: bool = False  # the older traversability chain's step filter (option)
+    step_radius: float = 0.04  # [m]
+    critical_step: float = 0.12  # [m]
+
+
+def smallest_eigenvector(a: np.ndarray) -> np.ndarray:
+    """Unit eigenvector of the smallest eigenvalue of symmetric 3 x 3 matrices ``(..., 3, 3)``.
+
+    Closed form (about 20x faster than ``numpy.linalg.eigh`` on 1,600 small matrices): the
+    smallest eigenvalue by the trigonometric solution of the characteristic cubic, then the
+    largest cross product of two rows of ``A - lambda I``. Sign arbitrary; isotropic or degenerate
+    matrices return ``(0, 0, 1)``.
+    """
+    a11, a22, a33 = a[..., 0, 0], a[..., 1, 1], a[..., 2, 2]
+    a12, a13, a23 = a[..., 0, 1], a[..., 0, 2], a[..., 1, 2]
+    q = (a11 + a22 + a33) / 3.0
+    p1 = a12**2 + a13**2 + a23**2
+    p2 = (a11 - q) ** 2 + (a22 - q) ** 2 + (a33 - q) ** 2 + 2.0 * p1
+    p = np.sqrt(p2 / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    b11, b22, b33 = (a11 - q) / safe, (a22 - q) / safe, (a33 - q) / safe
+    b12, b13, b23 = a12 / safe, a13 / safe, a23 / safe
+    det = b11 * (b22 * b33 - b23**2) - b12 * (b12 * b33 - b23 * b13) + b13 * (b12 * b23 - b22 * b13)
+    phi = np.arccos(np.clip(det / 2.0, -1.0, 1.0)) / 3.0
+    lam = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)  # the smallest root
+    rows = a - lam[..., None, None] * np.eye(3)
+    r0, r1, r2 = rows[..., 0, :], rows[..., 1, :], rows[..., 2, :]
+    crosses = np.stack([np.cross(r0, r1), np.cross(r0, r2), np.cross(r1, r2)], axis=-2)
+    norms = np.linalg.norm(crosses, axis=-1)
+    best = np.take_along_axis(crosses, norms.argmax(axis=-1)[..., None, None], axis=-2)[..., 0, :]
+    length = norms.max(axis=-1)
+    ok = length > 1e-12 * np.maximum(p, 1e-300) ** 2
+    unit = best / np.where(ok, length, 1.0)[..., None]
+    return np.where(ok[..., None], unit, np.array([0.0, 0.0, 1.0]))
+
+
+def _disc(radius: float, resolution: float) -> np.ndarray:
+    r = math.floor(radius / resolution + 1e-9)
+    i, j = np.mgrid[-r : r + 1, -r : r + 1]
+    return (i**2 + j**2) * resolution**2 <= radius**2 + 1e-12
+
+
+class BaselinePlanner(_Planner):
+    """The point-contact baseline: slope/roughness traversability and a spiral disc search."""
+
+    def __init__(self, config: BaselineConfig | None = None, resolution: float = 0.02) -> None:
+        self.config = config or BaselineConfig()
+        self.resolution = resolution
+
+    def traversability(self, elevation: np.ndarray) -> dict[str, np.ndarray]:
+        """Smoothed elevation, slope [rad], roughness [m], score and the traversable mask."""
+        c, res = self.config, self.resolution
+        h = check_elevation(elevation)
+        valid = np.isfinite(h)
+        z = np.where(valid, h, 0.0)
+        w = valid.astype(np.float64)
+
+        def disc_sum(values: np.ndarray, radius: float) -> np.ndarray:
+            return ndimage.correlate(values, _disc(radius, res).astype(float), mode="constant")
+
+        count_s = disc_sum(w, c.smoothing_radius)
+        smooth = np.where(
+            count_s > 0, disc_sum(z * w, c.smoothing_radius) / np.maximum(count_s, 1), np.nan
+        )
+        # PCA normals: the covariance of the valid points within normal_radius, per cell.
+        x, y = grid(h.shape, res)
+        pts = (x, y, z)
+        n = disc_sum(w, c.normal_radius)
+        mean = [disc_sum(p * w, c.normal_radius) / np.maximum(n, 1) for p in pts]
+        cov = np.empty((*h.shape, 3, 3))
+        for a in range(3):
+            for b in range(a, 3):
+                m = disc_sum(pts[a] * pts[b] * w, c.normal_radius) / np.maximum(n, 1)
+                cov[..., a, b] = cov[..., b, a] = m - mean[a] * mean[b]
+        normal = smallest_eigenvector(cov)
+        nz = np.abs(normal[..., 2])  # flipped to +z
+        slope = np.arccos(np.clip(nz, 0.0, 1.0))
+        slope = np.where(n >= 3, slope, np.nan)
+        roughness = np.abs(h - smooth)
+        score = np.maximum(
+            0.5 * (1 - slope / c.critical_slope) + 0.5 * (1 - roughness / c.critical_roughness), 0
+        )
+        traversable = (score >= c.score_threshold) & valid & np.isfinite(score)
+        if c.step_filter:
+            fp = _disc(c.step_radius, res)
+            high = ndimage.maximum_filter(np.where(valid, h, -np.inf), footprint=fp, mode="nearest")
+            low = ndimage.minimum_filter(np.where(valid, h, np.inf), footprint=fp, mode="nearest")
+            traversable &= (high - low) <= c.critical_step
+        return {
+            "smooth": smooth,
+            "slope": slope,
+            "roughness": roughness,
+            "score": np.nan_to_num(score, nan=0.0),
+            "traversable": traversable,
+        }
+
+    def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
+        """``1 - score`` (0 = best), ``inf`` where not traversable (the foot is ignored)."""
+        t = self.traversability(elevation)
+        return np.where(t["traversable"], 1.0 - t["score"], np.inf)
+
+    def plan(
+        self, elevation: np.ndarray, nominal: tuple[int, int], foot: FootShape, leg: str = "LF"
+    ) -> FootholdChoice:
+        """The first cell outwards from the nominal (by distance, then angle) whose disc of
+        ``disc_radius`` is wholly traversable, within ``search_radius`` and reachable; its height is
+        the disc's mean + ``height_offset``. Otherwise the nominal foothold (``feasible=False``)."""
+        c, res = self.config, self.resolution
+        elevation = check_elevation(elevation)
+        check_leg(leg)
+        nominal = _check_nominal(nominal, elevation.shape)
+        t = self.traversability(elevation)
+        disc = _disc(c.disc_radius, res)
+        whole = ndimage.binary_erosion(t["traversable"], structure=disc, border_value=0)
+        i, j = np.indices(elevation.shape)
+        di, dj = i - nominal[0], j - nominal[1]
+        dist = np.hypot(di, dj) * res
+        candidates = whole & (dist <= c.search_radius + 1e-9)
+        cost = np.where(t["traversable"], 1.0 - t["score"], np.inf)
+        if candidates.any():
+            ci, cj = np.nonzero(candidates)
+            angle = np.mod(np.arctan2(dj[ci, cj], di[ci, cj]), 2 * np.pi)
+            order = np.lexsort((angle, np.round(dist[ci, cj], 9)))  # spiral: distance, then angle
+            ci, cj = ci[order], cj[order]
+            disc_mean = (
+                ndimage.correlate(np.nan_to_num(elevation), disc.astype(float), mode="nearest")
+                / disc.sum()
+            )
+            x, y = cell_position((ci, cj), elevation.shape, res)
+            z = disc_mean[ci, cj] + c.height_offset
+            kin = leg_kinematics(leg)
+            targets = kin.hip + np.stack([x, y, z + kin.contact_offset], axis=1)
+            _, reachable = kin.inverse(targets)  # the leg must reach it
+            if reachable.any():
+                k = int(np.argmax(reachable))
+                index = (int(ci[k]), int(cj[k]))
+                position = (float(x[k]), float(y[k]), float(z[k]))
+                return FootholdChoice(index, position, float(dist[index]), cost, True)
+        x, y = cell_position(nominal, elevation.shape, res)
+        return FootholdChoice(
+            nominal, (x, y, float(np.nan_to_num(elevation[nominal]))), math.inf, cost, False
+        )

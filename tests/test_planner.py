@@ -1,0 +1,175 @@
+"""Planners: baseline behaviour on a built map, the oracle's argmin, CNN vs oracle, mirroring."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from replicate.cost import distance_cost, smooth_cost
+from replicate.foot import BALL, FLAT, SOFT, FootShape
+from replicate.model import FootholdNet
+from replicate.planner import (
+    BaselinePlanner,
+    CnnPlanner,
+    OraclePlanner,
+    cell_position,
+    position_cell,
+)
+from replicate.rebalance import merge_levels
+
+RES = 0.02
+HIP = 0.54
+
+
+def _flat(height: float = -HIP) -> np.ndarray:
+    return np.full((40, 40), height, dtype=np.float64)
+
+
+def test_baseline_leaves_a_slope_for_the_nearest_flat_disc_across_a_hole():
+    x = ((np.arange(40) - 19.5) * RES)[:, None] + np.zeros((1, 40))
+    # A 45 deg ridge 12 cm high across the map, the nominal foothold (23, 27) on its rising
+    # side, flat ground on both sides, and a NaN hole in the flat ground just behind the nominal.
+    h = -HIP + np.maximum(0.0, 0.12 - np.abs(x - 0.13))
+    nominal = (23, 27)
+    h[18:21, 25:30] = np.nan
+    planner = BaselinePlanner()
+    t = planner.traversability(h)
+    assert not t["traversable"][nominal] and t["traversable"][10, 27]
+    choice = planner.plan(h, nominal, BALL)
+    assert choice.feasible
+    # Brute force: the nearest cell within 0.175 m whose 0.045 m disc is wholly traversable.
+    best = None
+    for i in range(40):
+        for j in range(40):
+            d = np.hypot(i - nominal[0], j - nominal[1]) * RES
+            if d > 0.175 + 1e-9:
+                continue
+            disc_ok = all(
+                0 <= i + a < 40 and 0 <= j + b < 40 and t["traversable"][i + a, j + b]
+                for a in range(-2, 3)
+                for b in range(-2, 3)
+                if (a * a + b * b) * RES**2 <= 0.045**2 + 1e-12
+            )
+            if disc_ok and (best is None or d < best - 1e-12):
+                best = d
+    chosen = np.hypot(choice.index[0] - nominal[0], choice.index[1] - nominal[1]) * RES
+    assert chosen == pytest.approx(best)
+    assert not np.isnan(h[choice.index])
+    assert choice.position[2] == pytest.approx(-HIP + 0.01, abs=1e-9)  # flat disc mean + 1 cm
+    # Everything untraversable: the nominal foothold comes back.
+    rough = _flat() + np.random.default_rng(0).normal(size=(40, 40)) * 0.2
+    fallback = planner.plan(rough, nominal, BALL)
+    assert not fallback.feasible and fallback.index == nominal
+
+
+def test_baseline_ignores_the_foot():
+    h = _flat() + np.random.default_rng(1).normal(size=(40, 40)) * 0.01
+    planner = BaselinePlanner()
+    a, b = planner.plan(h, (23, 27), BALL), planner.plan(h, (23, 27), SOFT)
+    assert a.index == b.index
+
+
+def test_oracle_chooses_the_argmin_of_its_own_cost_map():
+    rng = np.random.default_rng(2)
+    h = _flat() + rng.normal(size=(40, 40)) * 0.01
+    oracle = OraclePlanner(cost_range=(0.0, 5.0))
+    for foot in (BALL, FLAT, SOFT):
+        choice = oracle.plan(h, (23, 27), foot)
+        total = smooth_cost(choice.cost_map, 5) + distance_cost((40, 40), (23, 27), 35.0, RES)
+        assert choice.index == np.unravel_index(np.argmin(total), total.shape)
+        assert choice.cost == pytest.approx(total.min())
+        assert np.isfinite(choice.cost_map[choice.index])
+
+
+@pytest.mark.parametrize("leg", ["RF", "LH", "RH"])
+def test_every_planner_is_mirror_consistent(leg):
+    rng = np.random.default_rng(3)
+    h = _flat() + rng.normal(size=(40, 40)) * 0.02
+    torch.manual_seed(0)
+    table = merge_levels(np.ones(256), 5)
+    planners = [OraclePlanner(), BaselinePlanner(), CnnPlanner(FootholdNet(num_classes=5), table)]
+    mx = -1 if leg[1] == "H" else 1
+    my = -1 if leg[0] == "R" else 1
+    mirrored = h[::mx, ::my]
+    nominal = (23, 27)
+    m_nominal = (
+        nominal[0] if mx > 0 else 39 - nominal[0],
+        nominal[1] if my > 0 else 39 - nominal[1],
+    )
+    for planner in planners:
+        lf = planner.plan(h, nominal, SOFT, "LF")
+        other = planner.plan(mirrored, m_nominal, SOFT, leg)
+        expect = (
+            lf.index[0] if mx > 0 else 39 - lf.index[0],
+            lf.index[1] if my > 0 else 39 - lf.index[1],
+        )
+        assert other.index == expect, type(planner).__name__
+        finite = np.isfinite(lf.cost_map)
+        np.testing.assert_array_equal(finite, np.isfinite(other.cost_map[::mx, ::my]))
+
+
+def test_cnn_planner_agrees_with_the_oracle_on_a_flat_map(small_dataset):
+    from replicate.rebalance import ClassTable
+    from replicate.shards import Dataset
+    from replicate.storage import read_json
+    from replicate.train import Batches, weighted_loss
+
+    data = Dataset(small_dataset)
+    classes = read_json(small_dataset / "classes.json")
+    table = ClassTable.from_dict(classes)
+    batches = Batches(data, "train", table)
+    x, f, y = batches.batch(batches.rows[:64], torch.device("cpu"))
+    weights = torch.tensor(classes["weights"], dtype=torch.float32)
+    torch.manual_seed(0)
+    model = FootholdNet(num_classes=table.n_classes, dropout=0.0)
+    optimiser = torch.optim.AdamW(model.parameters(), lr=2e-3)
+    for step in range(60):
+        k = slice(8 * (step % 8), 8 * (step % 8) + 8)
+        optimiser.zero_grad()
+        weighted_loss(model(x[k], f[k]), y[k], weights, ordinal=False).backward()
+        optimiser.step()
+    cnn = CnnPlanner(model, table)
+    oracle = OraclePlanner(cost_range=tuple(data.metadata["cost_range"]))
+    flat = _flat()
+    agree = np.isfinite(cnn.cost_map(flat, FLAT)) == np.isfinite(oracle.cost_map(flat, FLAT))
+    assert agree.mean() > 0.6
+
+
+def test_bad_inputs_raise_or_warn():
+    torch.manual_seed(0)
+    cnn = CnnPlanner(FootholdNet(num_classes=5), merge_levels(np.ones(256), 5))
+    with pytest.raises(ValueError, match="40 x 40"):
+        cnn.plan(np.zeros((30, 40)), (5, 5), BALL)
+    with pytest.warns(UserWarning, match="extrapolating"):
+        cnn.plan(_flat(), (23, 27), FootShape(3.5, 0.0))
+    for planner in (cnn, OraclePlanner(), BaselinePlanner()):
+        with pytest.raises(ValueError, match="outside"):
+            planner.plan(_flat(), (40, 3), BALL)
+        with pytest.raises(ValueError, match="unknown leg"):
+            planner.plan(_flat(), (3, 3), BALL, leg="XX")
+    holed = _flat()
+    holed[20:23, 25:29] = np.nan
+    choice = OraclePlanner().plan(holed, (21, 27), FLAT)
+    assert np.isinf(choice.cost_map[21, 27]) and not np.isnan(holed[choice.index])
+
+
+def test_map_helpers_round_trip():
+    for index in [(0, 0), (23, 27), (39, 39)]:
+        assert position_cell(cell_position(index, (40, 40), RES), (40, 40), RES) == index
+    with pytest.raises(ValueError, match="outside"):
+        position_cell((1.0, 0.0), (40, 40), RES)
+
+
+def test_closed_form_normals_match_numpy_eigh():
+    from replicate.planner import smallest_eigenvector
+
+    rng = np.random.default_rng(4)
+    m = rng.normal(size=(2000, 3, 3)) * np.array([1.0, 1.0, 0.05])[None, :, None]
+    a = m @ m.transpose(0, 2, 1)
+    ours = smallest_eigenvector(a)
+    ref = np.linalg.eigh(a)[1][..., :, 0]
+    np.testing.assert_allclose(np.abs((ours * ref).sum(axis=-1)), 1.0, atol=1e-9)
+    flat = np.diag([1.0, 1.0, 0.0])[None]  # points on a horizontal plane
+    np.testing.assert_allclose(np.abs(smallest_eigenvector(flat)[0]), [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(smallest_eigenvector(np.zeros((1, 3, 3)))[0], [0, 0, 1])
