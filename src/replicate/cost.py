@@ -300,14 +300,15 @@ def distance_cost(
     resolution: float = 0.02,
 ) -> np.ndarray:
     """``alpha_d J_d = alpha_d |p - p_n|`` (eq. 2) over a map of ``shape`` cells, distances in m."""
-    i, j = _check_nominal(shape, nominal)
+    i, j = check_nominal(shape, nominal)
     resolution = _check_resolution(resolution)
     di = (np.arange(shape[0]) - i)[:, None]
     dj = (np.arange(shape[1]) - j)[None, :]
     return alpha_d * resolution * np.hypot(di, dj)
 
 
-def _check_nominal(shape: tuple[int, int], nominal: tuple[int, int]) -> tuple[int, int]:
+def check_nominal(shape: tuple[int, int], nominal: tuple[int, int]) -> tuple[int, int]:
+    """The nominal foothold as a cell index inside a map of ``shape``, or ``ValueError``."""
     try:
         i, j = nominal
     except (TypeError, ValueError):

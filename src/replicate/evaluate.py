@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from replicate.cost import CostNormalisers, distance_cost, smooth_cost
+from replicate.cost import distance_cost, smooth_cost
 from replicate.foot import FootShape
 from replicate.model import FootholdNet
 from replicate.rebalance import ClassTable
@@ -214,13 +214,8 @@ def nominal_cell(
 ) -> tuple[int, int]:
     """The map cell under the leg's standing foot (SRDF standing pose), the nominal foothold."""
     from replicate.kinematics import leg_kinematics, standing_pose
+    from replicate.planner import position_cell
 
     kin = leg_kinematics(leg)
     foot = kin.forward(standing_pose(leg)[None])[0] - kin.hip
-    i = int(np.clip(np.rint(foot[0] / resolution + (shape[0] - 1) / 2), 0, shape[0] - 1))
-    j = int(np.clip(np.rint(foot[1] / resolution + (shape[1] - 1) / 2), 0, shape[1] - 1))
-    return i, j
-
-
-def normalisers_of(metadata: dict) -> CostNormalisers:
-    return CostNormalisers(**metadata["normalisers"])
+    return position_cell((float(foot[0]), float(foot[1])), shape, resolution)

@@ -28,7 +28,14 @@ import numpy as np
 import torch
 from scipy import ndimage
 
-from replicate.cost import CostNormalisers, CostWeights, cost_from_fit, fit_terrain, smooth_cost
+from replicate.cost import (
+    CostNormalisers,
+    CostWeights,
+    check_nominal,
+    cost_from_fit,
+    fit_terrain,
+    smooth_cost,
+)
 from replicate.cost import distance_cost as _distance
 from replicate.foot import FLAT, FootShape
 from replicate.kinematics import kinematic_cost, leg_kinematics
@@ -68,16 +75,6 @@ def position_cell(
     return i, j
 
 
-def _check_nominal(nominal: tuple[int, int], shape: tuple[int, int]) -> tuple[int, int]:
-    try:
-        i, j = (int(v) for v in nominal)
-    except (TypeError, ValueError):
-        raise ValueError(f"nominal must be a cell index (i, j), got {nominal!r}") from None
-    if not (0 <= i < shape[0] and 0 <= j < shape[1]):
-        raise ValueError(f"nominal {(i, j)} lies outside the {shape[0]} x {shape[1]} map")
-    return i, j
-
-
 def _mirror(array: np.ndarray, leg: str) -> np.ndarray:
     """Map (or stack of maps, last two axes) of ``leg`` seen as the LF leg's, and back."""
     mx, my = MIRROR[leg]
@@ -104,7 +101,7 @@ class _Planner:
     ) -> FootholdChoice:
         elevation = check_elevation(elevation)
         check_leg(leg)
-        nominal = _check_nominal(nominal, elevation.shape)
+        nominal = check_nominal(elevation.shape, nominal)
         ref_map = _mirror(elevation, leg)
         ref_nominal = _mirror_index(nominal, elevation.shape, leg)
         cost = self.cost_map(ref_map, foot)
@@ -345,7 +342,7 @@ class BaselinePlanner(_Planner):
         c, res = self.config, self.resolution
         elevation = check_elevation(elevation)
         check_leg(leg)
-        nominal = _check_nominal(nominal, elevation.shape)
+        nominal = check_nominal(elevation.shape, nominal)
         t = self.traversability(elevation)
         disc = _disc(c.disc_radius, res)
         whole = ndimage.binary_erosion(t["traversable"], structure=disc, border_value=0)
