@@ -83,7 +83,7 @@ class DatasetConfig:
     resolution: float = 0.02  # [m]
     patch_cells: int = 40  # [cells]
     world_cells: int = 600  # [cells]
-    patches: int = 1500  # patches, each labelled for every training foot
+    patches: int = 5000  # patches, each labelled for every training foot
     unseen_patches: int = 200  # patches labelled for the unseen feet
     shard_patches: int = 100
     calibration_patches: int = 200

@@ -35,7 +35,7 @@ class Profile:
 
     # Dataset (Sec. IV-B): world map, samples, labels
     world_cells: int = 600  # [cells] side of the square world map (12 m at 0.02 m)
-    dataset_patches: int = 1500  # patches per training foot (paper: N_map = 20,000)
+    dataset_patches: int = 5000  # patches per training foot (paper: N_map = 20,000)
     unseen_patches: int = 200  # fresh patches labelled for the 12 unseen feet (test only)
     shard_patches: int = 100  # patches per shard (a shard holds 13 labelled maps per patch)
     calibration_patches: int = 200  # pilot patches that fix the quantisation range
@@ -50,7 +50,7 @@ class Profile:
     class_weight_c: float = 1.1  # w_c of w_j = 1 / ln(w_c + p_j); the released weights fit 1.1
 
     # Training (Table II; the default profile is CPU-sized, see replicate.train)
-    train_epochs: int = 14  # upper bound on epochs (paper: 400)
+    train_epochs: int = 4  # upper bound on epochs (paper: 400); the cosine decay spans them
     batch_size: int = 32  # (paper: 8; 32 doubles CPU throughput per sample)
     learning_rate: float = 1e-3  # AdamW (paper: 5e-4)
     weight_decay: float = 1e-4  # AdamW's decoupled weight decay (paper: 1e-4)

@@ -53,7 +53,7 @@ class TrainConfig:
     """Training settings (units in comments); built from a profile."""
 
     seed: int = 0
-    epochs: int = 14
+    epochs: int = 4
     batch_size: int = 32
     learning_rate: float = 1e-3
     weight_decay: float = 1e-4
