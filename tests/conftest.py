@@ -39,3 +39,22 @@ def small_dataset(tmp_path_factory) -> Path:
         },
     )
     return out
+
+
+def training_batch(dataset_dir: Path, rows: int):
+    """The first ``rows`` training rows of a dataset as tensors, with its class weights and table.
+
+    Returns ``(x, f, y, weights, table)``.
+    """
+    import torch
+
+    from replicate.rebalance import ClassTable
+    from replicate.shards import Dataset
+    from replicate.storage import read_json
+    from replicate.train import Batches
+
+    classes = read_json(dataset_dir / "classes.json")
+    table = ClassTable.from_dict(classes)
+    batches = Batches(Dataset(dataset_dir), "train", table)
+    x, f, y = batches.batch(batches.rows[:rows], torch.device("cpu"))
+    return x, f, y, torch.tensor(classes["weights"], dtype=torch.float32), table

@@ -110,17 +110,13 @@ def test_every_planner_is_mirror_consistent(leg):
 
 
 def test_cnn_planner_agrees_with_the_oracle_on_a_flat_map(small_dataset):
-    from replicate.rebalance import ClassTable
-    from replicate.shards import Dataset
-    from replicate.storage import read_json
-    from replicate.train import Batches, weighted_loss
+    from conftest import training_batch
 
+    from replicate.shards import Dataset
+    from replicate.train import weighted_loss
+
+    x, f, y, weights, table = training_batch(small_dataset, 64)
     data = Dataset(small_dataset)
-    classes = read_json(small_dataset / "classes.json")
-    table = ClassTable.from_dict(classes)
-    batches = Batches(data, "train", table)
-    x, f, y = batches.batch(batches.rows[:64], torch.device("cpu"))
-    weights = torch.tensor(classes["weights"], dtype=torch.float32)
     torch.manual_seed(0)
     model = FootholdNet(num_classes=table.n_classes, dropout=0.0)
     optimiser = torch.optim.AdamW(model.parameters(), lr=2e-3)

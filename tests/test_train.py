@@ -8,13 +8,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
+from conftest import training_batch
 
 from replicate.model import FootholdNet
-from replicate.rebalance import ClassTable
-from replicate.shards import Dataset
-from replicate.storage import read_json
 from replicate.train import (
-    Batches,
     CheckpointError,
     TrainConfig,
     load_checkpoint,
@@ -43,12 +40,7 @@ def test_weighted_loss_is_eq11_with_the_ordinal_factor():
 
 
 def test_a_tiny_overfit_halves_the_loss(small_dataset):
-    data = Dataset(small_dataset)
-    classes = read_json(small_dataset / "classes.json")
-    table = ClassTable.from_dict(classes)
-    batches = Batches(data, "train", table)
-    x, f, y = batches.batch(batches.rows[:16], torch.device("cpu"))
-    weights = torch.tensor(classes["weights"], dtype=torch.float32)
+    x, f, y, weights, table = training_batch(small_dataset, 16)
     torch.manual_seed(0)
     model = FootholdNet(num_classes=table.n_classes, dropout=0.0)
     optimiser = torch.optim.AdamW(model.parameters(), lr=2e-3)
