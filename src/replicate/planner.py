@@ -18,6 +18,7 @@ the choice is mirrored back, for all three planners alike.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from collections.abc import Sequence
@@ -268,10 +269,14 @@ def smallest_eigenvector(a: np.ndarray) -> np.ndarray:
     return np.where(ok[..., None], unit, np.array([0.0, 0.0, 1.0]))
 
 
+@functools.lru_cache(maxsize=32)
 def _disc(radius: float, resolution: float) -> np.ndarray:
+    """Boolean disc footprint of ``radius`` on the grid (cached, read-only)."""
     r = math.floor(radius / resolution + 1e-9)
     i, j = np.mgrid[-r : r + 1, -r : r + 1]
-    return (i**2 + j**2) * resolution**2 <= radius**2 + 1e-12
+    disc = (i**2 + j**2) * resolution**2 <= radius**2 + 1e-12
+    disc.setflags(write=False)
+    return disc
 
 
 class BaselinePlanner(_Planner):

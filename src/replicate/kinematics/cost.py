@@ -35,7 +35,7 @@ MARGIN_SCALE = 0.05  # [m] length over which the kinematic cost decays
 class KinematicTerms:
     """Per-cell kinematic quantities of a hip-centred map, each ``(sx, sy)``."""
 
-    margin: np.ndarray  # K_M [m], NaN on missing cells
+    margin: np.ndarray  # K_M [m] on reachable cells, NaN elsewhere
     reachable: np.ndarray  # IK within reach and joint limits
     leg_collision: np.ndarray  # a leg link below the terrain (checked off the body's footprint)
     body_collision: np.ndarray  # foothold under the body
@@ -89,7 +89,9 @@ def kinematic_terms(
     z = np.where(missing, 0.0, elevation) + kin.contact_offset
     targets = kin.hip + np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)  # base frame
     q, reachable = kin.inverse(targets)
-    margin = workspace_grid().margin(kin.to_reference(targets - kin.hip))
+    margin = np.full(len(targets), np.nan)  # only reachable cells need it (others are inf)
+    if reachable.any():
+        margin[reachable] = workspace_grid().margin(kin.to_reference(targets[reachable] - kin.hip))
     body = _under_body_map(kin.leg, shape, resolution)
     # Legs are checked where it can matter: reachable footholds outside the body's footprint.
     check = reachable & ~body.ravel() & ~missing.ravel()
