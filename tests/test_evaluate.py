@@ -8,13 +8,13 @@ from conftest import ROOT
 
 from replicate.evaluate import (
     confusion_matrix,
-    expected_levels,
     foothold_regret,
     label_levels,
     metrics_from_confusion,
     nominal_cell,
     rmse_per_map,
 )
+from replicate.planner import expected_levels
 from replicate.rebalance import merge_levels
 
 REFERENCE = ROOT.parent / "shared" / "reference"

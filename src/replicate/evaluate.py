@@ -21,10 +21,9 @@ import torch
 from replicate.cost import distance_cost, smooth_cost
 from replicate.foot import FootShape
 from replicate.model import FootholdNet
+from replicate.planner import ALPHA_D, SMOOTHING, position_cell
 from replicate.rebalance import ClassTable
 from replicate.shards import ShardArrays
-
-ALPHA_D = 35.0  # [levels per metre] distance weight of eq. 9 on the 0-255 scale
 
 
 @dataclass(frozen=True)
@@ -156,16 +155,6 @@ def sweep_rmse(
 
 
 # ----------------------------------------------------------------------------- regret
-def expected_levels(probabilities: np.ndarray, table: ClassTable) -> np.ndarray:
-    """Cost maps on the label scale from class probabilities ``(N, C, H, W)``: the expectation
-    of the classes' representative levels (infeasible = 255), ``inf`` where the most likely
-    class is the infeasible one."""
-    levels = table.representative_levels  # (C,), infeasible 255
-    expected = np.einsum("nchw,c->nhw", probabilities, levels)
-    infeasible = probabilities.argmax(axis=1) == table.n_classes - 1
-    return np.where(infeasible, np.inf, expected)
-
-
 def label_levels(labels: np.ndarray) -> np.ndarray:
     """Label levels as costs: 0..254, ``inf`` for the infeasible level 255."""
     levels = labels.astype(np.float64)
@@ -186,7 +175,7 @@ def foothold_regret(
     nominal: tuple[int, int],
     resolution: float = 0.02,
     alpha_d: float = ALPHA_D,
-    smoothing: int = 5,
+    smoothing: int = SMOOTHING,
 ) -> Regret:
     """Regret of choosing by ``network`` cost maps instead of ``analytic`` ones, ``(N, H, W)``."""
     shape = analytic.shape[1:]
@@ -214,7 +203,6 @@ def nominal_cell(
 ) -> tuple[int, int]:
     """The map cell under the leg's standing foot (SRDF standing pose), the nominal foothold."""
     from replicate.kinematics import leg_kinematics, standing_pose
-    from replicate.planner import position_cell
 
     kin = leg_kinematics(leg)
     foot = kin.forward(standing_pose(leg)[None])[0] - kin.hip

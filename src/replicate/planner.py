@@ -88,6 +88,16 @@ def _mirror_index(index: tuple[int, int], shape: tuple[int, int], leg: str) -> t
     return (i if mx > 0 else shape[0] - 1 - i, j if my > 0 else shape[1] - 1 - j)
 
 
+def expected_levels(probabilities: np.ndarray, table: ClassTable) -> np.ndarray:
+    """Cost maps on the label scale from class probabilities ``(N, C, H, W)``: the expectation
+    of the classes' representative levels (infeasible = 255), ``inf`` where the most likely
+    class is the infeasible one."""
+    levels = table.representative_levels  # (C,), infeasible 255
+    expected = np.einsum("nchw,c->nhw", probabilities, levels)
+    infeasible = probabilities.argmax(axis=1) == table.n_classes - 1
+    return np.where(infeasible, np.inf, expected)
+
+
 class _Planner:
     """Shared plan(): mirror to LF, cost map, smoothing, distance term, argmin, mirror back."""
 
@@ -175,7 +185,6 @@ class CnnPlanner(_Planner):
         self.model = model.eval()
         self.eager = eager  # the eager network behind an optimised ``model``, when known
         self.table = table
-        self.levels = torch.tensor(table.representative_levels, dtype=torch.float32)
         self.resolution, self.alpha_d, self.patch_cells = resolution, alpha_d, patch_cells
 
     @classmethod
@@ -212,10 +221,8 @@ class CnnPlanner(_Planner):
         x = torch.from_numpy(filled)[:, None]
         f = torch.tensor([[foot.cp, foot.cr] for foot in feet], dtype=torch.float32)
         with torch.inference_mode():
-            p = torch.softmax(self.model(x, f), dim=1)
-            expected = torch.einsum("nchw,c->nhw", p, self.levels).numpy().astype(np.float64)
-            infeasible = (p.argmax(dim=1) == self.table.n_classes - 1).numpy()
-        return np.where(infeasible | missing, np.inf, expected)
+            p = torch.softmax(self.model(x, f), dim=1).numpy()
+        return np.where(missing, np.inf, expected_levels(p, self.table))
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
         return self.cost_maps(elevation[None], [foot])[0]

@@ -103,12 +103,20 @@ def weighted_loss(
 
     ``logits`` (B, C, H, W), ``target`` (B, H, W) class indices, ``weights`` (C,).
     """
+    weighted, total = _loss_terms(logits, target, weights, ordinal)
+    return weighted / total
+
+
+def _loss_terms(
+    logits: torch.Tensor, target: torch.Tensor, weights: torch.Tensor, ordinal: bool
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Eq. 11's numerator ``sum_i w_i (-log p_i(y_i))`` and denominator ``sum_i w_i``."""
     log_p = F.log_softmax(logits, dim=1)
     nll = -log_p.gather(1, target[:, None]).squeeze(1)  # (B, H, W)
     w = weights[target]
     if ordinal:
         w = w * ((logits.argmax(dim=1) - target).abs() + 1).to(w.dtype)
-    return (w * nll).sum() / w.sum()
+    return (w * nll).sum(), w.sum()
 
 
 # ----------------------------------------------------------------------------- data
@@ -152,15 +160,10 @@ def evaluate_loss(
         for start in range(0, len(batches), batch_size):
             x, f, y = batches.batch(batches.rows[start : start + batch_size], device)
             logits = model(x, f)
-            log_p = F.log_softmax(logits, dim=1)
-            nll = -log_p.gather(1, y[:, None]).squeeze(1)
-            pred = logits.argmax(dim=1)
-            w = weights[y]
-            if ordinal:
-                w = w * ((pred - y).abs() + 1).to(w.dtype)
-            num += float((w * nll).sum())
-            den += float(w.sum())
-            correct += float((pred == y).sum())
+            weighted, total_w = _loss_terms(logits, y, weights, ordinal)
+            num += float(weighted)
+            den += float(total_w)
+            correct += float((logits.argmax(dim=1) == y).sum())
             total += y.numel()
     return num / max(den, 1e-12), correct / max(total, 1)
 
