@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from scipy.ndimage import maximum_filter
 
 from replicate.kinematics import (
     LEGS,
@@ -16,6 +17,7 @@ from replicate.kinematics import (
     standing_pose,
     workspace_margin,
 )
+from replicate.kinematics.collision import _max_filters
 from replicate.kinematics.model import robot_model
 from replicate.kinematics.workspace import build_workspace, workspace_grid
 
@@ -264,3 +266,20 @@ def test_infeasible_reasons_partition_the_infeasible_cells():
     assert (stacked.sum(axis=0) <= 1).all()
     np.testing.assert_array_equal(stacked.any(axis=0), ~terms.feasible)
     assert reasons["missing"][3, 3]
+
+
+def test_max_reach_bounds_every_configuration(rng):
+    """The IK pre-filter of ``kinematic_terms`` is exact: no configuration reaches farther."""
+    kin = leg_kinematics("LF")
+    q = rng.uniform(kin.lower_limits, kin.upper_limits, size=(100_000, 3))
+    distance = np.linalg.norm(kin.forward(q) - kin.hip, axis=1)
+    assert distance.max() <= kin.max_reach
+    assert distance.max() > kin.max_reach - 0.01  # and it is tight
+
+
+def test_shifted_max_filters_equal_scipy(rng):
+    heights = rng.normal(size=(40, 37))
+    heights[3, 4] = -np.inf
+    radii = np.array([0, 1, 2, 4])
+    for r, out in zip(radii, _max_filters(heights, radii), strict=True):
+        np.testing.assert_array_equal(out, maximum_filter(heights, size=2 * r + 1, mode="nearest"))

@@ -21,7 +21,6 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import maximum_filter
 
 from replicate.kinematics.model import LegKinematics, collision_model, leg_kinematics
 
@@ -62,6 +61,20 @@ def _axis_points(placement, geometry) -> tuple[np.ndarray, float] | None:
     n = max(2, int(np.ceil(2 * half / POINT_SPACING)) + 1)
     s = np.linspace(-half, half, n)
     return centre + s[:, None] * axis, radius
+
+
+def _max_filters(heights: np.ndarray, radii: np.ndarray) -> list[np.ndarray]:
+    """Max filters of ``heights`` over (2 r + 1)^2 windows for each ``r`` in ascending ``radii``
+    (cells), edges repeated: one 3 x 3 step per extra cell, each two shifted maxima per axis."""
+    out, current, done = [], heights, 0
+    for r in radii:
+        for _ in range(int(r) - done):
+            padded = np.pad(current, 1, mode="edge")
+            rows = np.maximum(np.maximum(padded[:-2], padded[1:-1]), padded[2:])
+            current = np.maximum(np.maximum(rows[:, :-2], rows[:, 1:-1]), rows[:, 2:])
+        done = int(r)
+        out.append(current)
+    return out
 
 
 @functools.lru_cache(maxsize=4)
@@ -106,9 +119,7 @@ def leg_terrain_collision(
     cells = np.ceil(points.radius / resolution - 1e-9).astype(int)
     filter_cells, filter_index = np.unique(cells, return_inverse=True)
     # One max-filtered terrain per distinct radius (in cells), stacked for a single lookup.
-    stack = np.stack(
-        [maximum_filter(heights, size=2 * c + 1, mode="nearest") for c in filter_cells]
-    ).ravel()
+    stack = np.stack(_max_filters(heights, filter_cells)).ravel()
     highest = float(stack.max())
     offset = np.array([(sx - 1) / 2, (sy - 1) / 2]) - kin.hip[:2] / resolution
     hit = np.zeros(len(q), dtype=bool)

@@ -88,7 +88,12 @@ def kinematic_terms(
     missing = np.isnan(elevation)
     z = np.where(missing, 0.0, elevation) + kin.contact_offset
     targets = kin.hip + np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)  # base frame
-    q, reachable = kin.inverse(targets)
+    # IK only within the leg's reach from the hip (exact bound): the rest is outside anyway.
+    near = np.flatnonzero(np.sum((targets - kin.hip) ** 2, axis=1) <= kin.max_reach**2)
+    q = np.full((len(targets), 3), np.nan)
+    reachable = np.zeros(len(targets), dtype=bool)
+    if len(near):
+        q[near], reachable[near] = kin.inverse(targets[near])
     margin = np.full(len(targets), np.nan)  # only reachable cells need it (others are inf)
     if reachable.any():
         margin[reachable] = workspace_grid().margin(kin.to_reference(targets[reachable] - kin.hip))

@@ -208,6 +208,22 @@ class LegKinematics:
         """The hip (HAA joint origin) in the base frame, ``(3,)``."""
         return self._chain.translations[0].copy()
 
+    @functools.cached_property
+    def max_reach(self) -> float:
+        """An upper bound on the FOOT frame's distance from the hip over the joint limits [m].
+
+        The hip lies on the HAA axis, so the distance depends on HFE and KFE only: the maximum
+        over a 0.005 rad grid of both, plus the grid's worst error (leg length x half a step).
+        """
+        step = 0.005
+        q2 = np.arange(self.lower_limits[1], self.upper_limits[1] + step, step)
+        q3 = np.arange(self.lower_limits[2], self.upper_limits[2] + step, step)
+        lo, hi = self.lower_limits, self.upper_limits
+        g2, g3 = np.meshgrid(np.clip(q2, lo[1], hi[1]), np.clip(q3, lo[2], hi[2]))
+        q = np.stack([np.zeros(g2.size), g2.ravel(), g3.ravel()], axis=1)
+        distance = np.linalg.norm(self.forward(q) - self.hip, axis=1)
+        return float(distance.max() + distance.max() * step)
+
     def joint_frames(self, q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """World (base) placements ``(R (N, 3, 3), t (N, 3))`` of the HAA, HFE and KFE joints."""
         q = np.asarray(q, dtype=np.float64)
@@ -215,10 +231,12 @@ class LegKinematics:
             raise ValueError(f"q must have shape (N, 3), got {q.shape}")
         n = len(q)
         frames = []
-        rotation = np.broadcast_to(np.eye(3), (n, 3, 3))
+        rotation = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
         translation = np.zeros((n, 3))
         for k in range(3):
-            translation = translation + rotation @ self._chain.translations[k]
+            translation = translation + (
+                rotation.reshape(3 * n, 3) @ self._chain.translations[k]
+            ).reshape(n, 3)
             # R_parent P Rot(axis, q) = A + sin q (A K) + (1 - cos q) (A K^2), A = R_parent P
             # (Rodrigues): (3N, 3) @ (3, 3) products instead of N small ones.
             fixed = (rotation.reshape(3 * n, 3) @ self._chain.rotations[k]).reshape(n, 3, 3)
