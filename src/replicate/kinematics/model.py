@@ -254,6 +254,11 @@ class LegKinematics:
         rotation, translation = self.joint_frames(q)[2]
         return translation + rotation @ self._chain.foot
 
+    def foot_orientation(self, q: np.ndarray) -> np.ndarray:
+        """FOOT frame orientations in the base frame, ``(N, 3, 3)``, of configurations ``(N, 3)``."""
+        rotation = self.joint_frames(q)[2][0]
+        return rotation @ self._chain.foot_rotation
+
     # ----------------------------------------------------------------------------- inverse
     def _planar_geometry(self) -> None:
         """The HAA roll + planar two-link decomposition at q = 0, and its axis signs."""

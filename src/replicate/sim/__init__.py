@@ -1,0 +1,23 @@
+"""PyBullet platform runs (paper Sec. VI): ANYmal C walks a terrain with a foot and a planner.
+
+- :mod:`.world`: heightfields (the seeded platform, flat ground, user arrays) and loading them;
+- :mod:`.feet`: URDF variants with ball, flat and soft feet, generated at run time;
+- :mod:`.robot`: the robot in PyBullet (position control, passive sole springs, contacts);
+- :mod:`.mapping`: the ray-cast elevation map;
+- :mod:`.gait`: the static crawl's geometry (order, support triangle, swing spline);
+- :mod:`.metrics`: roll/pitch over distance, summaries with 95 % intervals;
+- :mod:`.walk`: :func:`run_walk` with :class:`WalkConfig` -> :class:`WalkResult`.
+"""
+
+from replicate.sim.walk import PLANNERS, WalkConfig, WalkResult, run_walk
+from replicate.sim.world import Heightfield, as_heightfield, platform
+
+__all__ = [
+    "PLANNERS",
+    "Heightfield",
+    "WalkConfig",
+    "WalkResult",
+    "as_heightfield",
+    "platform",
+    "run_walk",
+]

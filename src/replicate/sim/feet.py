@@ -1,0 +1,286 @@
+"""ANYmal C URDF variants with three feet, generated at run time from the installed URDF.
+
+- ``ball``: the URDF's own foot (a 0.03 m sphere centred 0.0225 m above the FOOT frame).
+- ``flat``: the sphere replaced by a rigid 0.159 x 0.056 x 0.01 m sole on a passive pitch/roll
+  ankle whose axes pass through the sphere's centre.
+- ``soft``: a SoftFoot-Q-like sole of the same footprint: a middle plate (0.079 m) on the same
+  passive ankle, with a toe and a heel segment (0.04 m each) hinged to its ends by passive pitch
+  joints. Under load the segments fold around a bump or into a hollow and spring back in swing.
+
+Every sole's bottom lies 0.0075 m below the FOOT frame at rest, where the ball's contact point
+is, so :attr:`replicate.kinematics.LegKinematics.contact_offset` holds for all three feet. Passive
+joints are springs applied as explicit torques ``tau = -k q - d qdot`` by
+:class:`replicate.sim.robot.Robot` (their motors disabled); :data:`SPRINGS` lists them. Masses are
+chosen so that the explicit springs are stable at the 1 ms step (light segments with stiff
+springs diverge): the smallest ``I / (k dt^2)`` is above 100 and ``d dt / I`` below 0.5.
+
+The base link gets a 1e-3 kg inertial (the URDF has none, and PyBullet would add 1 kg with a
+unit inertia). The variants are written (atomically) to
+``data/cache/urdf/anymal_c_<foot>_<hash>.urdf``, keyed by the source URDF's hash and this
+module's parameters; mesh paths are made absolute so that the GUI shows the robot. Nothing is
+ever hand-edited.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import xml.etree.ElementTree as ET
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from replicate.kinematics import anymal_c_urdf, leg_kinematics, standing_pose
+from replicate.kinematics.model import LEGS
+from replicate.paths import cache_dir
+from replicate.storage import atomic_write_bytes
+
+FEET = ("ball", "flat", "soft")
+
+#: Sole footprint (m), the same as :data:`replicate.foot.SOFT`'s.
+SOLE_LENGTH, SOLE_WIDTH, SOLE_THICKNESS = 0.159, 0.056, 0.01
+#: Height of the FOOT frame above the sole's bottom (the ball's contact offset) [m].
+CONTACT_OFFSET = 0.0075
+#: Ankle axes' height above the FOOT frame (the ball's centre) [m].
+ANKLE_HEIGHT = 0.0225
+#: Soft sole: length of the toe and heel segments [m]; the middle plate takes the rest.
+SOFT_SEGMENT = 0.04
+#: Soles collide through small spheres under them: box-heightfield contacts cost 20x more and
+#: every contact point slows PyBullet's multibody solver (measured in environment.md). The flat
+#: sole has FLAT_ROWS rows of two; the soft sole's plate two rows and each segment one, at its end.
+SPHERE_RADIUS, FLAT_ROWS = 0.008, 3
+
+
+@dataclass(frozen=True)
+class Spring:
+    """A passive joint's torsional spring-damper and travel."""
+
+    stiffness: float  # k [N m / rad]
+    damping: float  # d [N m s / rad]
+    limit: float  # |q| <= limit [rad]
+
+
+#: Springs of the passive joints by joint-name suffix.
+SPRINGS: dict[str, Spring] = {
+    "ANKLE_PITCH": Spring(stiffness=4.0, damping=0.04, limit=0.6),
+    "ANKLE_ROLL": Spring(stiffness=4.0, damping=0.04, limit=0.4),
+    "TOE": Spring(stiffness=6.0, damping=0.02, limit=0.5),
+    "HEEL": Spring(stiffness=6.0, damping=0.02, limit=0.5),
+}
+
+#: Link masses [kg]: the ankle's cross link, the rigid sole, the soft sole's plate and segments.
+MASSES = {"ankle": 0.05, "flat_sole": 0.25, "plate": 0.15, "segment": 0.15}
+
+
+def _box_inertia(mass: float, size: tuple[float, float, float]) -> dict[str, str]:
+    x, y, z = size
+    return {
+        "ixx": f"{mass * (y * y + z * z) / 12:.9g}",
+        "iyy": f"{mass * (x * x + z * z) / 12:.9g}",
+        "izz": f"{mass * (x * x + y * y) / 12:.9g}",
+        "ixy": "0",
+        "ixz": "0",
+        "iyz": "0",
+    }
+
+
+def _link(
+    name: str,
+    mass: float,
+    box: tuple[float, float, float] | None = None,
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    rows: int = 2,
+) -> ET.Element:
+    """A link with a box collision (and visual) centred at ``xyz``, or a point-like mass."""
+    link = ET.Element("link", name=name)
+    inertial = ET.SubElement(link, "inertial")
+    ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.9g}" for v in xyz), rpy="0 0 0")
+    ET.SubElement(inertial, "mass", value=f"{mass:.9g}")
+    size = box or ((0.02, 0.02, 0.02) if mass > 0.01 else (0.003, 0.003, 0.003))
+    ET.SubElement(inertial, "inertia", **_box_inertia(mass, size))
+    if box is not None:
+        visual = ET.SubElement(link, "visual")
+        ET.SubElement(visual, "origin", xyz=" ".join(f"{v:.9g}" for v in xyz), rpy="0 0 0")
+        ET.SubElement(
+            ET.SubElement(visual, "geometry"), "box", size=" ".join(f"{v:.9g}" for v in box)
+        )
+        for centre in _sole_spheres(box, xyz, rows):
+            collision = ET.SubElement(link, "collision")
+            ET.SubElement(
+                collision, "origin", xyz=" ".join(f"{v:.9g}" for v in centre), rpy="0 0 0"
+            )
+            ET.SubElement(ET.SubElement(collision, "geometry"), "sphere", radius=f"{SPHERE_RADIUS}")
+    return link
+
+
+def _sole_spheres(box, xyz, rows: int) -> list[tuple[float, float, float]]:
+    """Collision spheres under a sole box: ``rows`` rows along x (one row: at the box's outer
+    end, away from its hinge), two across y, touching the bottom face and reaching its edges."""
+    (lx, ly, lz), (cx, cy, cz) = box, xyz
+    r = SPHERE_RADIUS
+    if rows == 1:
+        xs = [cx + np.sign(cx) * (lx / 2 - r)]
+    else:
+        xs = np.linspace(cx - lx / 2 + r, cx + lx / 2 - r, rows)
+    ys = (cy - ly / 2 + r, cy + ly / 2 - r)
+    z = cz - lz / 2 + r
+    return [(float(x), float(y), z) for x in xs for y in ys]
+
+
+def _joint(
+    name: str,
+    parent: str,
+    child: str,
+    xyz: tuple[float, float, float],
+    axis: str,
+    limit: float,
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> ET.Element:
+    joint = ET.Element("joint", name=name, type="revolute")
+    ET.SubElement(joint, "parent", link=parent)
+    ET.SubElement(joint, "child", link=child)
+    ET.SubElement(
+        joint,
+        "origin",
+        xyz=" ".join(f"{v:.9g}" for v in xyz),
+        rpy=" ".join(f"{v:.9g}" for v in rpy),
+    )
+    ET.SubElement(joint, "axis", xyz=axis)
+    ET.SubElement(joint, "limit", lower=f"{-limit}", upper=f"{limit}", effort="20", velocity="50")
+    return joint
+
+
+def _level_ankle(leg: str) -> tuple[float, float, float]:
+    """URDF ``rpy`` of the ankle's joint origin that makes the sole level at the SRDF standing
+    pose (the springs' rest), as a foot is mounted on a real leg: ``R = Ry(pitch) Rx(roll)``
+    maps the FOOT frame onto a frame whose z axis is the base's."""
+    kin = leg_kinematics(leg)
+    rotation = kin.foot_orientation(standing_pose(leg)[None])[0]
+    up = rotation.T @ np.array([0.0, 0.0, 1.0])  # the base's z axis in the FOOT frame
+    return (float(-np.arcsin(up[1])), float(np.arctan2(up[0], up[2])), 0.0)
+
+
+def _sole_links(leg: str, foot: str) -> list[ET.Element]:
+    """Ankle, sole and (soft) segments of one leg, attached to ``<leg>_FOOT``."""
+    ankle_z = ANKLE_HEIGHT
+    sole_z = -CONTACT_OFFSET + SOLE_THICKNESS / 2 - ankle_z  # sole centre in the ankle frame
+    elements = [
+        _joint(
+            f"{leg}_ANKLE_PITCH",
+            f"{leg}_FOOT",
+            f"{leg}_ANKLE",
+            (0.0, 0.0, ankle_z),
+            "0 1 0",
+            SPRINGS["ANKLE_PITCH"].limit,
+            _level_ankle(leg),
+        ),
+        _link(f"{leg}_ANKLE", MASSES["ankle"]),
+    ]
+    if foot == "flat":
+        elements += [
+            _joint(
+                f"{leg}_ANKLE_ROLL",
+                f"{leg}_ANKLE",
+                f"{leg}_SOLE",
+                (0.0, 0.0, 0.0),
+                "1 0 0",
+                SPRINGS["ANKLE_ROLL"].limit,
+            ),
+            _link(
+                f"{leg}_SOLE",
+                MASSES["flat_sole"],
+                (SOLE_LENGTH, SOLE_WIDTH, SOLE_THICKNESS),
+                (0.0, 0.0, sole_z),
+                rows=FLAT_ROWS,
+            ),
+        ]
+        return elements
+    plate = SOLE_LENGTH - 2 * SOFT_SEGMENT
+    elements += [
+        _joint(
+            f"{leg}_ANKLE_ROLL",
+            f"{leg}_ANKLE",
+            f"{leg}_SOLE",
+            (0.0, 0.0, 0.0),
+            "1 0 0",
+            SPRINGS["ANKLE_ROLL"].limit,
+        ),
+        _link(f"{leg}_SOLE", MASSES["plate"], (plate, SOLE_WIDTH, SOLE_THICKNESS), (0, 0, sole_z)),
+    ]
+    for name, sign in (("TOE", 1.0), ("HEEL", -1.0)):
+        hinge = (sign * plate / 2, 0.0, sole_z)
+        elements += [
+            _joint(
+                f"{leg}_{name}", f"{leg}_SOLE", f"{leg}_{name}", hinge, "0 1 0", SPRINGS[name].limit
+            ),
+            _link(
+                f"{leg}_{name}",
+                MASSES["segment"],
+                (SOFT_SEGMENT, SOLE_WIDTH, SOLE_THICKNESS),
+                (sign * SOFT_SEGMENT / 2, 0.0, 0.0),
+                rows=1,
+            ),
+        ]
+    return elements
+
+
+def _variant(source: str, foot: str, mesh_root: Path) -> bytes:
+    root = ET.fromstring(source)
+    for mesh in root.iter("mesh"):
+        filename = mesh.get("filename", "")
+        if filename.startswith("package://"):
+            # package://example-robot-data/robots/... -> <share>/example-robot-data/robots/...
+            mesh.set("filename", str(mesh_root / filename[len("package://") :]))
+    links = {link.get("name"): link for link in root.iter("link")}
+    if links["base"].find("inertial") is None:
+        # PyBullet would give an inertia-less base 1 kg and a unit inertia: make it negligible
+        # (the base's real mass is in its fixed children, merged into it when loaded).
+        links["base"].append(_link("base", 1e-3, None).find("inertial"))
+    if foot != "ball":
+        for leg in LEGS:
+            foot_link = links[f"{leg}_FOOT"]
+            for collision in list(foot_link.findall("collision")):
+                if collision.find("geometry/sphere") is not None:
+                    foot_link.remove(collision)
+            root.extend(_sole_links(leg, foot))
+    ET.indent(root)
+    return ET.tostring(root, encoding="utf-8", xml_declaration=True)
+
+
+def _parameters() -> dict:
+    return {
+        "sole": [SOLE_LENGTH, SOLE_WIDTH, SOLE_THICKNESS, CONTACT_OFFSET, ANKLE_HEIGHT],
+        "segment": SOFT_SEGMENT,
+        "springs": {k: asdict(v) for k, v in SPRINGS.items()},
+        "masses": MASSES,
+        "spheres": [SPHERE_RADIUS, FLAT_ROWS],
+        "version": 7,
+    }
+
+
+def foot_urdf(foot: str, cache: Path | None = None) -> Path:
+    """Path of the ANYmal C URDF with ``foot`` (``"ball"``, ``"flat"`` or ``"soft"``), generated
+    into the cache on first use."""
+    if foot not in FEET:
+        raise ValueError(f"unknown foot {foot!r}; the simulation has {FEET}")
+    source_path = anymal_c_urdf()
+    source = source_path.read_text()
+    key = hashlib.sha256((source + json.dumps(_parameters(), sort_keys=True)).encode()).hexdigest()[
+        :12
+    ]
+    folder = (cache or cache_dir()) / "urdf"
+    path = folder / f"anymal_c_{foot}_{key}.urdf"
+    if not path.is_file():
+        # .../share/example-robot-data/robots/<desc>/urdf/anymal.urdf -> .../share
+        mesh_root = source_path.parents[4]
+        atomic_write_bytes(path, _variant(source, foot, mesh_root))
+    return path
+
+
+def passive_joint_spring(joint_name: str) -> Spring | None:
+    """The spring of a passive sole joint (by name), or None for an actuated joint."""
+    for suffix, spring in SPRINGS.items():
+        if joint_name.endswith(f"_{suffix}"):
+            return spring
+    return None

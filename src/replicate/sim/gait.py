@@ -1,0 +1,148 @@
+"""The statically stable walk's geometry: footstep order, support triangle, base and swing paths.
+
+Following the paper's Sec. III and free_gait [19]: nominal footholds one default step length
+apart along the reference direction, the legs in crawl order (LH, LF, RH, RF for forward walking)
+starting with the leg whose first step is the largest; before each swing the base moves so that
+its centre of mass lies inside the support triangle of the three stance feet shrunk by a margin
+(free_gait's 0.04 m); the swing foot follows a spline whose apex clears the terrain under its path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from replicate.kinematics.model import LEGS
+
+#: Crawl order for walking forward (free_gait's static walk).
+CRAWL = ("LH", "LF", "RH", "RF")
+#: Margin by which the support triangle is shrunk [m] (free_gait).
+SUPPORT_MARGIN = 0.04
+
+
+def leg_sequence(first_steps: dict[str, float], n_steps: int) -> list[str]:
+    """``n_steps`` legs in crawl order, starting with the leg of the largest first step (ties:
+    the earlier leg in :data:`CRAWL`)."""
+    lengths = np.array([first_steps[leg] for leg in CRAWL])
+    start = int(np.flatnonzero(lengths >= lengths.max() - 1e-9)[0])
+    return [CRAWL[(start + k) % 4] for k in range(n_steps)]
+
+
+def shrink_triangle(points: np.ndarray, margin: float) -> np.ndarray:
+    """The triangle ``(3, 2)`` with every edge moved ``margin`` inwards; if it vanishes, its
+    centroid repeated (the only statically safe point left)."""
+    p = np.asarray(points, dtype=float)
+    centroid = p.mean(axis=0)
+    area2 = (p[1, 0] - p[0, 0]) * (p[2, 1] - p[0, 1]) - (p[1, 1] - p[0, 1]) * (p[2, 0] - p[0, 0])
+    if abs(area2) < 1e-12:
+        return np.repeat(centroid[None], 3, axis=0)
+    perimeter = sum(np.linalg.norm(p[k] - p[k - 1]) for k in range(3))
+    inradius = abs(area2) / perimeter
+    if margin >= inradius:
+        return np.repeat(centroid[None], 3, axis=0)
+    # The incentre-scaled triangle has every edge exactly ``margin`` closer.
+    lengths = np.array([np.linalg.norm(p[(k + 1) % 3] - p[(k + 2) % 3]) for k in range(3)])
+    incentre = (lengths[:, None] * p).sum(axis=0) / lengths.sum()
+    return incentre + (p - incentre) * (1.0 - margin / inradius)
+
+
+def project_to_triangle(point: np.ndarray, triangle: np.ndarray) -> np.ndarray:
+    """The point of the (closed) triangle nearest ``point`` (2-D)."""
+    q = np.asarray(point, dtype=float)
+    t = np.asarray(triangle, dtype=float)
+    if _inside(q, t):
+        return q
+    best, best_d = t[0], np.inf
+    for k in range(3):
+        a, b = t[k], t[(k + 1) % 3]
+        ab = b - a
+        denom = float(ab @ ab)
+        s = 0.0 if denom < 1e-18 else float(np.clip((q - a) @ ab / denom, 0.0, 1.0))
+        c = a + s * ab
+        d = float(np.sum((q - c) ** 2))
+        if d < best_d:
+            best, best_d = c, d
+    return best
+
+
+def _inside(q: np.ndarray, t: np.ndarray) -> bool:
+    signs = []
+    for k in range(3):
+        a, b = t[k], t[(k + 1) % 3]
+        signs.append((b[0] - a[0]) * (q[1] - a[1]) - (b[1] - a[1]) * (q[0] - a[0]))
+    signs = np.array(signs)
+    return bool(np.all(signs >= -1e-12) or np.all(signs <= 1e-12))
+
+
+def support_target(
+    stance: np.ndarray, desired: np.ndarray, com_offset: np.ndarray, margin: float = SUPPORT_MARGIN
+) -> np.ndarray:
+    """Base ``(x, y)`` nearest ``desired`` whose centre of mass (base + ``com_offset``) lies in
+    the support triangle of ``stance (3, 2)`` shrunk by ``margin``."""
+    triangle = shrink_triangle(stance, margin)
+    return project_to_triangle(np.asarray(desired) + com_offset, triangle) - com_offset
+
+
+def smoothstep(s: np.ndarray | float) -> np.ndarray | float:
+    """Quintic 0 -> 1 with zero velocity and acceleration at both ends."""
+    s = np.clip(s, 0.0, 1.0)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+def swing_apex(start: np.ndarray, end: np.ndarray, terrain_max: float, clearance: float) -> float:
+    """Apex height of a swing: ``clearance`` above the highest terrain under the path and above
+    both ends."""
+    return max(float(start[2]), float(end[2]), terrain_max) + clearance
+
+
+def swing_point(start: np.ndarray, end: np.ndarray, apex: float, phase: float) -> np.ndarray:
+    """The swing foot at ``phase`` in [0, 1]: lift to the apex, move across at the apex, lower.
+
+    Horizontal motion runs over phases 0.25-0.75, the lift over 0-0.3 and the descent over
+    0.7-1, so the foot is within 7 % of the apex whenever it moves sideways.
+    """
+    start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    xy = start[:2] + (end[:2] - start[:2]) * smoothstep((phase - 0.25) / 0.5)
+    if phase < 0.5:
+        z = start[2] + (apex - start[2]) * smoothstep(phase / 0.3)
+    else:
+        z = apex + (end[2] - apex) * smoothstep((phase - 0.7) / 0.3)
+    return np.array([xy[0], xy[1], z])
+
+
+def nominal_footholds(
+    start: dict[str, np.ndarray], direction: np.ndarray, step_length: float, index: int
+) -> dict[str, np.ndarray]:
+    """Each leg's nominal foothold ``(x, y)`` at its ``index``-th step from ``start`` (1 = the
+    first step), one step length apart along ``direction``."""
+    d = np.asarray(direction, dtype=float)[:2]
+    d = d / np.linalg.norm(d)
+    return {leg: np.asarray(start[leg])[:2] + index * step_length * d for leg in LEGS}
+
+
+def nominal_foothold(
+    base_xy: np.ndarray, offset: np.ndarray, direction: np.ndarray, step_length: float
+) -> np.ndarray:
+    """The swing leg's nominal foothold from where the base stands before its step: the leg's
+    standing offset from the base, ahead by the base's shift in this step (a quarter step in a
+    crawl) and half a step (the foot moves from half a step behind its neutral point to half a
+    step ahead). In a steady crawl consecutive nominals of a leg are one step length apart, and
+    they follow the robot rather than a clock, so a lagging robot is not asked to over-reach."""
+    d = np.asarray(direction, dtype=float)[:2]
+    d = d / np.linalg.norm(d)
+    return np.asarray(base_xy)[:2] + np.asarray(offset)[:2] + 0.75 * step_length * d
+
+
+def first_step_lengths(
+    current: dict[str, np.ndarray], nominal_first: dict[str, np.ndarray]
+) -> dict[str, float]:
+    """Horizontal length of each leg's first step."""
+    return {
+        leg: float(np.linalg.norm(np.asarray(nominal_first[leg])[:2] - current[leg][:2]))
+        for leg in LEGS
+    }
+
+
+def stance_legs(swing: str) -> Sequence[str]:
+    return [leg for leg in LEGS if leg != swing]

@@ -1,0 +1,78 @@
+"""Walk metrics: base roll and pitch over travelled distance (raw and with the paper's moving
+average, Figs. 11 and 14), speed, slips, and summaries over seeds with 95 % intervals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+#: Window of the moving average over travelled distance [m] (about one step of the crawl: it
+#: removes the back-and-forth of the static walk, as the paper's figures do).
+SMOOTHING_DISTANCE = 0.1
+
+
+def smoothed_over_distance(
+    distance: np.ndarray,
+    values: np.ndarray,
+    window: float = SMOOTHING_DISTANCE,
+    step: float = 0.005,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``values`` resampled on a regular grid of travelled ``distance`` (``step`` apart, the
+    last sample at each distance kept when the base goes back) and averaged over ``window``."""
+    distance, values = np.asarray(distance, dtype=float), np.asarray(values, dtype=float)
+    if distance.size < 2:
+        return distance, values
+    reach = np.maximum.accumulate(distance)  # travelled distance never decreases on the grid
+    grid = np.arange(reach[0], reach[-1] + step / 2, step)
+    if grid.size < 2:
+        return grid, np.full(grid.size, float(np.mean(values)))
+    index = np.searchsorted(reach, grid, side="right") - 1
+    resampled = values[np.clip(index, 0, len(values) - 1)]
+    width = max(1, round(window / step))
+    kernel = np.ones(width) / width
+    padded = np.pad(resampled, (width // 2, width - 1 - width // 2), mode="edge")
+    return grid, np.convolve(padded, kernel, mode="valid")
+
+
+def max_abs_deg(values_rad: np.ndarray) -> float:
+    values = np.asarray(values_rad, dtype=float)
+    return float(np.degrees(np.max(np.abs(values)))) if values.size else math.nan
+
+
+def mean_interval(values, confidence: float = 0.95) -> tuple[float, float, float]:
+    """Mean and its Student-t ``confidence`` interval ``(mean, low, high)``; NaN-free input."""
+    x = np.asarray([v for v in values if np.isfinite(v)], dtype=float)
+    if x.size == 0:
+        return math.nan, math.nan, math.nan
+    mean = float(x.mean())
+    if x.size == 1:
+        return mean, math.nan, math.nan
+    half = float(stats.t.ppf(0.5 + confidence / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    return mean, mean - half, mean + half
+
+
+def summarise_runs(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per (foot, planner): mean and 95 % interval of max |roll|, |pitch| (smoothed and raw),
+    speed and travelled distance, and counts of falls and stuck runs."""
+    rows = []
+    for (foot, planner), group in runs.groupby(["foot", "planner"], sort=False):
+        row = {"foot": foot, "planner": planner, "runs": len(group)}
+        for key in (
+            "max_abs_roll_deg",
+            "max_abs_pitch_deg",
+            "max_abs_roll_deg_raw",
+            "max_abs_pitch_deg_raw",
+            "mean_speed_mps",
+            "travelled_m",
+            "max_slip_m",
+        ):
+            mean, low, high = mean_interval(group[key])
+            row[key] = mean
+            row[f"{key}_ci95"] = [low, high]
+        row["falls"] = int(group["fell"].sum())
+        row["stuck"] = int(group["stuck"].sum())
+        rows.append(row)
+    return pd.DataFrame(rows)
