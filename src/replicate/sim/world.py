@@ -24,6 +24,8 @@ PLATFORM_LENGTH, PLATFORM_WIDTH = 3.0, 1.5
 PLATFORM_START = 0.55
 #: Flat ground around the platform [m] (behind the start, beside and after it).
 MARGIN_BEHIND, MARGIN_SIDE, MARGIN_AHEAD = 0.8, 0.6, 1.0
+#: The base's start from a user array's low-x edge: hind feet (0.36 m behind) about 0.3 m in [m].
+USER_START = 0.7
 
 
 @dataclass(frozen=True)
@@ -127,7 +129,8 @@ def as_heightfield(terrain, resolution: float | None = None, seed: int = 0) -> H
     """A :class:`Heightfield` from ``"platform"``, ``"flat"``, a Heightfield or a user array.
 
     A user array (axis 0 = x, heights in metres) needs its ``resolution``; it is placed so that
-    the robot's start, world (0, 0), lies 0.3 m from its low-x edge and centred in y.
+    the robot starts 0.3 m from its low-x edge (its hind feet; the base, world (0, 0), 0.7 m),
+    centred in y, heading +x.
     """
     if isinstance(terrain, Heightfield):
         return terrain
@@ -149,7 +152,7 @@ def as_heightfield(terrain, resolution: float | None = None, seed: int = 0) -> H
             f"a {heights.shape[0] * resolution:.2f} x {heights.shape[1] * resolution:.2f} m "
             "heightfield is too small for the robot (at least 1.0 m along x and 0.8 m wide)"
         )
-    origin = (-0.3, -(heights.shape[1] - 1) * resolution / 2)
+    origin = (-USER_START, -(heights.shape[1] - 1) * resolution / 2)
     return Heightfield(heights, float(resolution), origin)
 
 

@@ -1,0 +1,244 @@
+"""The PyBullet simulation: world facts against PyBullet's own ray casts, the robot against
+Pinocchio, the crawl's geometry, and walks on flat ground."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as pb
+import pytest
+
+from replicate.kinematics import LEGS, standing_pose
+from replicate.kinematics.model import robot_model
+from replicate.sim import gait, walk
+from replicate.sim.feet import FEET, foot_urdf
+from replicate.sim.mapping import ElevationMap, ElevationMapper
+from replicate.sim.metrics import mean_interval, smoothed_over_distance
+from replicate.sim.robot import Robot
+from replicate.sim.world import Heightfield, as_heightfield, flat_ground, load_terrain, platform
+
+
+@pytest.fixture
+def client():
+    c = pb.connect(pb.DIRECT)
+    pb.setGravity(0, 0, -9.81, physicsClientId=c)
+    pb.setTimeStep(walk.TIME_STEP, physicsClientId=c)
+    yield c
+    pb.disconnect(c)
+
+
+def _ray_heights(client, x, y):
+    starts = [[a, b, 2.0] for a, b in zip(x, y, strict=True)]
+    ends = [[a, b, -1.0] for a, b in zip(x, y, strict=True)]
+    return np.array([h[3][2] for h in pb.rayTestBatch(starts, ends, physicsClientId=client)])
+
+
+def test_heightfield_layout_matches_pybullet(client, rng):
+    """Rows along x, centred in x/y and at (h_min + h_max) / 2 vertically: an asymmetric field
+    is where :class:`Heightfield` says, to float precision."""
+    h = np.zeros((50, 30))
+    h[40:, :] = 0.1
+    h[:, 25:] += 0.05
+    field = Heightfield(h, 0.02, (0.3, -0.2))
+    load_terrain(client, field)
+    (xa, xb), (ya, yb) = field.extent
+    x, y = rng.uniform(xa, xb, 500), rng.uniform(ya, yb, 500)
+    np.testing.assert_allclose(_ray_heights(client, x, y), field.height_at(x, y), atol=1e-6)
+
+
+def test_platform_is_seeded_and_within_the_design_ranges():
+    a, b = platform(3), platform(3)
+    np.testing.assert_array_equal(a.heights, b.heights)
+    assert not np.array_equal(a.heights, platform(4).heights)
+    assert a.resolution == 0.01
+    assert -0.06 < a.heights.min() < 0 < 0.1 < a.heights.max() < 0.2
+    (xa, _), _ = a.extent
+    assert xa < -0.5  # flat ground behind the start at x = 0
+    np.testing.assert_array_equal(a.heights[: int(0.5 / 0.01)], 0.0)
+
+
+def test_user_arrays_are_placed_and_bad_ones_rejected():
+    field = as_heightfield(np.zeros((100, 60)), 0.02)
+    assert field.origin[0] == pytest.approx(-0.7)  # hind feet about 0.3 m from the edge
+    assert field.extent[1][0] == pytest.approx(-field.extent[1][1])
+    with pytest.raises(ValueError, match="resolution"):
+        as_heightfield(np.zeros((100, 60)))
+    with pytest.raises(ValueError, match="NaN"):
+        as_heightfield(np.full((100, 60), np.nan), 0.02)
+    with pytest.raises(ValueError, match="too small"):
+        as_heightfield(np.zeros((20, 20)), 0.02)
+    with pytest.raises(ValueError, match="unknown terrain"):
+        as_heightfield("stairs")
+
+
+def test_raycast_map_equals_the_heightfield_without_noise(client):
+    field = platform(0)
+    terrain = load_terrain(client, field)
+    robot = Robot(client, "ball", [1.0, 0.0, 0.8])  # above the platform: it occludes cells
+    mapper = ElevationMapper(client, terrain, robot.id, (-1.0, 2.0))
+    elevation = ElevationMap(mapper, field.extent)
+    scan = elevation.update((1.2, 0.0), (0.6, 0.5))
+    occluded = np.isnan(scan)
+    assert 0.05 < occluded.mean() < 0.6  # the body and legs hide what is under them
+    patch = elevation.patch((1.2, 0.3))
+    n = patch.heights.shape[0]
+    offsets = (np.arange(n) - (n - 1) / 2) * patch.resolution
+    x = elevation.origin[0] + np.rint((1.2 + offsets - elevation.origin[0]) / 0.02) * 0.02
+    y = elevation.origin[1] + np.rint((0.3 + offsets - elevation.origin[1]) / 0.02) * 0.02
+    truth = field.height_at(x[:, None], y[None, :])
+    seen = np.isfinite(patch.heights)
+    error = np.abs(patch.heights[seen] - truth[seen])
+    assert np.mean(error <= 0.01) > 0.99  # triangle vs bilinear differ only at hole walls
+    assert np.median(error) < 1e-6
+
+
+def test_fused_map_keeps_cells_a_leg_now_hides(client):
+    field = flat_ground()
+    terrain = load_terrain(client, field)
+    robot = Robot(client, "ball", [5.0, 0.0, 0.8])  # far away at first
+    mapper = ElevationMapper(client, terrain, robot.id, (-1.0, 2.0))
+    elevation = ElevationMap(mapper, field.extent)
+    elevation.update((0.0, 0.0), (0.5, 0.5))
+    seen = np.isfinite(elevation.heights).sum()
+    pb.resetBasePositionAndOrientation(robot.id, [0, 0, 0.8], [0, 0, 0, 1], physicsClientId=client)
+    scan = elevation.update((0.0, 0.0), (0.5, 0.5))
+    assert np.isnan(scan).any()
+    assert np.isfinite(elevation.heights).sum() == seen
+
+
+@pytest.mark.parametrize("foot", FEET)
+def test_feet_variants_load_with_pinocchio_mass(client, foot):
+    robot = Robot(client, foot, [0, 0, 1.0])
+    pin_mass = sum(inertia.mass for inertia in robot_model().inertias)
+    sole = {"ball": 0.0, "flat": 4 * 0.3, "soft": 4 * 0.5}[foot]
+    assert robot.mass == pytest.approx(pin_mass + 1e-3 + sole, abs=1e-6)
+    assert foot_urdf(foot).is_file()
+    assert (len(robot.passive_ids) > 0) == (foot != "ball")
+
+
+@pytest.mark.parametrize("foot", FEET)
+def test_each_foot_stands_five_seconds(client, foot):
+    terrain = load_terrain(client, flat_ground())
+    robot = Robot(client, foot, [0, 0, 0.545])
+    q = np.array([standing_pose(leg) for leg in LEGS])
+    robot.reset_joints(q)
+    for _ in range(5000):
+        robot.command(q)
+        robot.apply_springs()
+        pb.stepSimulation(physicsClientId=client)
+    state = robot.base_state()
+    assert state.position[2] == pytest.approx(0.540, abs=0.01)
+    assert np.degrees(np.abs(state.rpy[:2])).max() < 1.0
+    assert robot.contact_forces(terrain).sum() == pytest.approx(robot.mass * 9.81, rel=0.05)
+    # The base frame is the link frame (not PyBullet's centre-of-mass frame): the FOOT frames
+    # from the kinematics sit symmetrically about it.
+    feet = robot.foot_positions(state) - state.position
+    np.testing.assert_allclose(np.abs(feet[:, :2]), np.abs(feet[[0] * 4, :2]), atol=0.005)
+
+
+def test_support_triangle_shrinks_by_the_margin():
+    triangle = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    inner = gait.shrink_triangle(triangle, 0.04)
+    assert inner[:, 1].min() == pytest.approx(0.04)
+    assert inner[:, 0].min() == pytest.approx(0.04)
+    distance = (1.0 - inner.sum(axis=1)) / math.sqrt(2)
+    assert distance.min() == pytest.approx(0.04)
+    inside = gait.project_to_triangle(np.array([0.2, 0.2]), inner)
+    np.testing.assert_allclose(inside, [0.2, 0.2])
+    outside = gait.project_to_triangle(np.array([0.5, -0.5]), inner)
+    assert outside[1] == pytest.approx(0.04)
+    tiny = gait.shrink_triangle(triangle * 0.05, 0.04)
+    np.testing.assert_allclose(tiny, np.repeat(triangle.mean(axis=0)[None] * 0.05, 3, axis=0))
+
+
+def test_crawl_order_and_swing_spline():
+    assert gait.leg_sequence(dict.fromkeys(LEGS, 0.1), 5) == ["LH", "LF", "RH", "RF", "LH"]
+    lengths = {"LF": 0.1, "RF": 0.2, "LH": 0.1, "RH": 0.1}
+    assert gait.leg_sequence(lengths, 4) == ["RF", "LH", "LF", "RH"]
+    start, end = np.array([0.0, 0.0, 0.01]), np.array([0.16, 0.02, 0.05])
+    apex = gait.swing_apex(start, end, terrain_max=0.07, clearance=0.08)
+    assert apex == pytest.approx(0.15)
+    np.testing.assert_allclose(gait.swing_point(start, end, apex, 0.0), start)
+    np.testing.assert_allclose(gait.swing_point(start, end, apex, 1.0), end)
+    mid = gait.swing_point(start, end, apex, 0.5)
+    assert mid[2] == pytest.approx(apex)
+    for phase in np.linspace(0.25, 0.75, 11):  # moving sideways only near the apex
+        assert gait.swing_point(start, end, apex, phase)[2] > apex - 0.1 * (apex - start[2])
+
+
+def test_smoothing_over_distance_and_intervals():
+    d = np.linspace(0, 1, 201)
+    v = np.where(np.arange(201) % 2 == 0, 0.1, -0.1)  # a back-and-forth the average removes
+    grid, smooth = smoothed_over_distance(d, v, window=0.1)
+    assert grid[-1] == pytest.approx(1.0)
+    assert np.abs(smooth[20:-20]).max() < 0.01  # edges repeat the first and last sample
+    mean, low, high = mean_interval([1.0, 2.0, 3.0])
+    assert mean == 2.0 and low < 2.0 < high
+    assert math.isnan(mean_interval([1.0])[1])
+
+
+def test_walk_config_rejects_bad_input():
+    with pytest.raises(ValueError, match="unknown foot"):
+        walk.WalkConfig(foot="hoof")
+    with pytest.raises(ValueError, match="unknown planner"):
+        walk.WalkConfig(planner="astar")
+    with pytest.raises(ValueError, match="checkpoint"):
+        walk.WalkConfig(planner="cnn")
+    with pytest.raises(ValueError, match="distance"):
+        walk.WalkConfig(distance=-1.0)
+
+
+#: The crawl does not yet walk reliably (issue 7, open): with stiff position control on rigid
+#: contacts the load concentrates on a diagonal pair and stance feet slip by centimetres. These
+#: are the issue's acceptance tests, expected to fail until the controller distributes the load.
+WALK_KNOWN_FAILING = pytest.mark.xfail(
+    strict=True, reason="the crawl's stance feet slip and the walk stalls (issue 7, open)"
+)
+
+
+@pytest.mark.parametrize(
+    ("foot", "planner"),
+    [
+        pytest.param(foot, planner, marks=WALK_KNOWN_FAILING)
+        for foot in FEET
+        for planner in ("oracle", "baseline")
+    ],
+)
+def test_each_foot_walks_one_metre_on_flat_ground(foot, planner):
+    result = walk.run_walk(
+        walk.WalkConfig(terrain="flat", foot=foot, planner=planner, distance=1.0, seed=1)
+    )
+    assert not result.fell, result.stop_reason
+    assert result.travelled_m >= 0.9, result.stop_reason
+    assert result.footholds["contact"].all()
+
+
+def test_a_walk_reports_its_log_footholds_and_summary():
+    result = walk.run_walk(
+        walk.WalkConfig(terrain="flat", foot="ball", planner="baseline", distance=0.3, seed=0)
+    )
+    assert set(result.log.columns) >= {"t", "x", "roll", "pitch", "travelled", "phase"}
+    assert len(result.footholds) >= 4
+    assert len(result.planning_ms) == len(result.footholds)
+    summary = result.summary()
+    assert summary["planner"] == "baseline" and summary["steps"] == len(result.footholds)
+    assert summary["real_time_factor"] > 0
+    for key in ("max_abs_roll_deg", "max_abs_pitch_deg", "mean_speed_mps", "travelled_m"):
+        assert math.isfinite(summary[key])
+
+
+def test_fall_detector_fires_when_the_robot_is_pushed_over():
+    walker = walk._Walker(walk.WalkConfig(terrain="flat", foot="ball", planner="baseline"))
+    control = walker._control
+
+    def push() -> None:
+        control()
+        pb.applyExternalForce(
+            walker.robot.id, -1, [0, 2500.0, 0], [0, 0, 0], pb.LINK_FRAME, walker.client
+        )
+
+    walker._control = push
+    result = walker.run()
+    assert result.fell and result.stop_reason.startswith("fell"), result.stop_reason
+    assert result.sim_time_s < 3.0
