@@ -255,7 +255,7 @@ class LegKinematics:
         return translation + rotation @ self._chain.foot
 
     def foot_orientation(self, q: np.ndarray) -> np.ndarray:
-        """FOOT frame orientations in the base frame, ``(N, 3, 3)``, of configurations ``(N, 3)``."""
+        """FOOT frame orientations in the base frame ``(N, 3, 3)`` of configurations ``(N, 3)``."""
         rotation = self.joint_frames(q)[2][0]
         return rotation @ self._chain.foot_rotation
 
