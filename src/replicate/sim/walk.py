@@ -49,6 +49,7 @@ TOUCHDOWN_FORCE = 30.0  # [N] normal force that ends a swing
 FALL_TILT = math.radians(35.0)
 FALL_HEIGHT = 0.25  # [m] base above the terrain under it
 STUCK_STEPS, STUCK_PROGRESS = 8, 0.02
+MIN_SHIFT = 0.3  # [s] shortest base shift (shorter ones make the robot hop)
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,7 @@ class WalkConfig:
     seed: int = 0  # start offset and map noise
     gui: bool = False
     terrain_seed: int = 0  # the platform's layout (the same for every run of an experiment)
-    speed: float = 0.1  # [m/s] reference speed: sets the gait's timing
+    speed: float = 0.05  # [m/s] reference speed: sets the gait's timing
     step_length: float = 0.16  # [m] default step length
     swing_duration: float = 0.4  # [s]
     clearance: float = 0.08  # [m] swing apex above the terrain under the path
@@ -312,7 +313,7 @@ class _Walker:
         lengths = gait.first_step_lengths(start_feet, first)
         n_max = math.ceil(cfg.distance / cfg.step_length * 4) + 8
         sequence = gait.leg_sequence(lengths, n_max)
-        shift_time = max(0.1, cfg.step_length / (4 * cfg.speed) - cfg.swing_duration)
+        shift_time = max(MIN_SHIFT, cfg.step_length / (4 * cfg.speed) - cfg.swing_duration)
         progress: list[float] = []
         for step, leg in enumerate(sequence):
             if self.stop:
@@ -341,6 +342,12 @@ class _Walker:
 
     def _step(self, step: int, leg: str, nominal_xy: np.ndarray, shift_time: float) -> bool:
         cfg, k = self.config, LEGS.index(leg)
+        # Re-anchor on the measured state: targets where the feet are, the plan from where the
+        # base is (heading and level kept), so that small slips never leave the legs fighting
+        # over inconsistent targets.
+        self.state = self.robot.base_state()
+        self.targets = self.robot.foot_positions(self.state)
+        self.base_pos = self.state.position.copy()
         # Shift the base over the stance triangle, towards the stance the nominal step makes.
         stance = [j for j in range(4) if j != k]
         stance_xy = self.targets[stance, :2]
