@@ -302,7 +302,8 @@ class _Walker:
         self.targets = self.robot.foot_positions(self.state)
         self.anchors = self.robot.contact_centroids(self.terrain)  # where each stance began
         self.base_pos = self.state.position.copy()
-        self.base_rotation = _yaw_rotation(self.state.rpy[2])
+        self.heading = 0.0  # the walk goes along +x
+        self.base_rotation = _rotation(np.array([0.0, 0.0, self.state.rpy[2]]))
         com = self.robot.centre_of_mass()
         self.com_offset = ((com - self.state.position) @ self.base_rotation)[:2]
         self.nominal_height = float(self.base_pos[2] - self.targets[:, 2].mean())
@@ -348,6 +349,9 @@ class _Walker:
         self.state = self.robot.base_state()
         self.targets = self.robot.foot_positions(self.state)
         self.base_pos = self.state.position.copy()
+        start_rpy = _unwrap_rpy(self.state.rpy, self.heading)
+        self.base_rotation = _rotation(start_rpy)
+        level = np.array([0.0, 0.0, self.heading])  # the shift levels the base and turns it back
         # Shift the base over the stance triangle, towards the stance the nominal step makes.
         stance = [j for j in range(4) if j != k]
         stance_xy = self.targets[stance, :2]
@@ -359,13 +363,16 @@ class _Walker:
         self.phase, self.swing_leg = "shift", leg
 
         def shift(tau: float) -> bool:
-            self.base_pos = start_pos + (goal - start_pos) * gait.smoothstep(tau)
+            blend = gait.smoothstep(tau)
+            self.base_pos = start_pos + (goal - start_pos) * blend
+            self.base_rotation = _rotation(start_rpy + (level - start_rpy) * blend)
             return False
 
         distance = float(np.linalg.norm(goal - start_pos))
         if self._simulate(max(shift_time, distance / (2 * cfg.speed)), shift):
             return False
         self.base_pos = goal
+        self.base_rotation = _rotation(level)
         # Map around the robot, then plan on the swing leg's hip-centred patch (the hip where
         # the base now stands, as the foot will land).
         self.map.update((self.state.position[0], self.state.position[1]), (0.75, 0.7))
@@ -485,9 +492,17 @@ class _Walker:
         )
 
 
-def _yaw_rotation(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def _rotation(rpy: np.ndarray) -> np.ndarray:
+    """Rotation matrix of roll, pitch, yaw (PyBullet's convention)."""
+    quaternion = pb.getQuaternionFromEuler([float(v) for v in rpy])
+    return np.array(pb.getMatrixFromQuaternion(quaternion)).reshape(3, 3)
+
+
+def _unwrap_rpy(rpy: np.ndarray, heading: float) -> np.ndarray:
+    """``rpy`` with the yaw taken within pi of ``heading`` (so the turn back is the short one)."""
+    out = np.array(rpy, dtype=float)
+    out[2] = heading + (out[2] - heading + math.pi) % (2 * math.pi) - math.pi
+    return out
 
 
 def _terrain_max(patch: Patch, start: np.ndarray, end: np.ndarray) -> float:
