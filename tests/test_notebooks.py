@@ -78,9 +78,9 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
             assert path.read_bytes() == (again / "figures" / "smoke" / path.name).read_bytes()
 
 
-def test_notebooks_02_to_05_smoke_run_build_train_and_evaluate(tmp_path):
+def test_notebooks_02_to_06_smoke_run_build_train_evaluate_and_walk(tmp_path):
     root = _copy_project(tmp_path)
-    run_pipeline("smoke", only=["02", "03", "04", "05"], root=root, progress=False)
+    run_pipeline("smoke", only=["02", "03", "04", "05", "06"], root=root, progress=False)
     figures = root / "figures" / "smoke"
     dataset = json.loads((figures / "02_dataset_synthesis.json").read_text())["dataset"]
     assert dataset["labelled_maps_per_second"] > 0
@@ -112,5 +112,23 @@ def test_notebooks_02_to_05_smoke_run_build_train_and_evaluate(tmp_path):
         "fig07_training.png",
         "fig08_rmse_heatmap.png",
         "regret.png",
+    ):
+        assert (figures / name).stat().st_size > 10_000
+    platform = json.loads((figures / "06_platform_runs.json").read_text())["platform"]
+    assert {(r["foot"], r["planner"]) for r in platform["runs"]} == {
+        ("ball", "cnn"),
+        ("ball", "baseline"),
+    }
+    for run in platform["runs"]:
+        for key in ("max_abs_roll_deg", "max_abs_pitch_deg", "mean_speed_mps", "travelled_m"):
+            assert key in run
+        assert not run["fell"]
+    assert len(platform["summary"]) == 2 and platform["paper"]["ball"]["ours"]["pitch"] == 3.98
+    for name in (
+        "platform.png",
+        "platform_max_roll_pitch.png",
+        "fig11_14_roll_pitch_ball.png",
+        "fig12_15_footholds_ball.png",
+        "fig10_13_snapshots.png",
     ):
         assert (figures / name).stat().st_size > 10_000

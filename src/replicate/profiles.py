@@ -67,6 +67,14 @@ class Profile:
     offline_patches: int = 60  # test patches of the offline planner comparison
     latency_repeats: int = 30  # timed calls per planner and map
 
+    # Platform runs in PyBullet (Sec. VI, notebook 06)
+    platform_feet: str = "ball,soft,flat"  # comma-separated feet (replicate.sim.feet.FEET)
+    platform_planners: str = "cnn,oracle,baseline"  # comma-separated planners
+    platform_seeds: int = 5  # runs per condition; a seed moves the start and reseeds map noise
+    platform_distance: float = 2.5  # [m] walked along +x from the start (the platform is 3 m)
+    platform_terrain_seed: int = 0  # the platform's layout, the same for every run
+    platform_workers: int = 2  # processes over runs (the results do not depend on it)
+
     # Figures
     figure_dpi: int = 150  # [dots per inch] PNG resolution
 
@@ -90,6 +98,10 @@ SMOKE = replace(
     regret_patches=4,
     offline_patches=3,
     latency_repeats=3,
+    platform_feet="ball",
+    platform_planners="cnn,baseline",
+    platform_seeds=1,
+    platform_distance=0.3,
 )
 PAPER = replace(
     DEFAULT,

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from replicate.foot import SOFT
 from replicate.kinematics import anymal_c_urdf, leg_kinematics, standing_pose
 from replicate.kinematics.model import LEGS
 from replicate.paths import cache_dir
@@ -161,6 +162,15 @@ def _level_ankle(leg: str) -> tuple[float, float, float]:
     return (float(-np.arcsin(up[1])), float(np.arctan2(up[0], up[2])), 0.0)
 
 
+def soft_precurve() -> float:
+    """Rest angle of the soft sole's toe and heel segments, tips down [rad]: the chord of the
+    SoftFoot-Q preset's sole ``h = C_p x^2`` (C_p = -2.4 / m) over each segment, so that the
+    unloaded sole has the curvature the planner assumes and flattens under load (0.28 rad)."""
+    inner, outer = SOLE_LENGTH / 2 - SOFT_SEGMENT, SOLE_LENGTH / 2
+    drop = -SOFT.cp * (outer**2 - inner**2)
+    return float(np.arctan2(drop, SOFT_SEGMENT))
+
+
 def _sole_links(leg: str, foot: str) -> list[ET.Element]:
     """Ankle, sole and (soft) segments of one leg, attached to ``<leg>_FOOT``."""
     ankle_z = ANKLE_HEIGHT
@@ -212,7 +222,13 @@ def _sole_links(leg: str, foot: str) -> list[ET.Element]:
         hinge = (sign * plate / 2, 0.0, sole_z)
         elements += [
             _joint(
-                f"{leg}_{name}", f"{leg}_SOLE", f"{leg}_{name}", hinge, "0 1 0", SPRINGS[name].limit
+                f"{leg}_{name}",
+                f"{leg}_SOLE",
+                f"{leg}_{name}",
+                hinge,
+                "0 1 0",
+                SPRINGS[name].limit,
+                (0.0, sign * soft_precurve(), 0.0),
             ),
             _link(
                 f"{leg}_{name}",
@@ -255,7 +271,7 @@ def _parameters() -> dict:
         "springs": {k: asdict(v) for k, v in SPRINGS.items()},
         "masses": MASSES,
         "spheres": [SPHERE_RADIUS, FLAT_ROWS],
-        "version": 7,
+        "version": 8,
     }
 
 

@@ -41,6 +41,8 @@ from replicate.sim.robot import SPAWN_HEIGHT, Robot
 from replicate.sim.world import Heightfield, as_heightfield, load_terrain
 
 PLANNERS = ("cnn", "oracle", "baseline")
+#: Bump when the controller's behaviour changes: stored platform runs are keyed by it.
+SIMULATION_VERSION = 1
 TIME_STEP = 1e-3  # [s]
 CONTROL_EVERY = 4  # physics steps per control update (250 Hz)
 SOLVER_ITERATIONS = 10
@@ -424,6 +426,7 @@ class _Walker:
                 return False
         touchdown = self.robot.foot_positions(self.robot.base_state())[k]
         self.targets[k] = touchdown
+        touched["done"] = touched["done"] or self.robot.contact_forces(self.terrain)[k] > 1.0
         self.footholds.append(
             {
                 "step": step,

@@ -1,0 +1,181 @@
+"""The platform experiment (paper Sec. VI): feet x planners x seeds on one platform, resumable.
+
+Each run is stored under ``data/<profile>/platform/`` as ``<foot>_<planner>_<seed>.json`` (the
+run's summary, its parameters and a key over them), ``..._log.csv.gz`` (the per-tick log at
+20 ms) and ``..._footholds.csv``, written atomically. A rerun reuses a run whose key matches its
+parameters and the checkpoint's hash, and redoes any other, so an interrupted experiment resumes
+and a changed parameter never reuses a stale run. Runs go to ``workers`` spawned processes
+(one thread each); the results do not depend on the worker count.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from replicate.sim.feet import FEET, foot_urdf
+from replicate.sim.walk import PLANNERS, SIMULATION_VERSION, WalkConfig, run_walk
+from replicate.storage import atomic_write, atomic_write_json, read_json, run_metadata
+
+#: The log's rows kept in the stored CSV [s] (the figures need no more).
+LOG_PERIOD = 0.02
+
+
+@dataclass(frozen=True)
+class Condition:
+    foot: str
+    planner: str
+    seed: int
+
+    @property
+    def stem(self) -> str:
+        return f"{self.foot}_{self.planner}_{self.seed:02d}"
+
+
+def _split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:
+    items = [v.strip() for v in value.split(",") if v.strip()]
+    unknown = sorted(set(items) - set(allowed))
+    if unknown or not items:
+        raise ValueError(f"platform {what} {unknown or value!r}: choose from {allowed}")
+    return items
+
+
+def conditions(profile) -> list[Condition]:
+    """Every (foot, planner, seed) of a profile's experiment, in a fixed order."""
+    feet = _split(profile.platform_feet, FEET, "feet")
+    planners = _split(profile.platform_planners, PLANNERS, "planners")
+    return [
+        Condition(foot, planner, seed)
+        for seed in range(profile.platform_seeds)
+        for foot in feet
+        for planner in planners
+    ]
+
+
+def walk_config(profile, condition: Condition, checkpoint: Path | None) -> WalkConfig:
+    return WalkConfig(
+        terrain="platform",
+        terrain_seed=profile.platform_terrain_seed,
+        foot=condition.foot,
+        planner=condition.planner,
+        distance=profile.platform_distance,
+        seed=condition.seed,
+        checkpoint=checkpoint if condition.planner in ("cnn", "oracle") else None,
+        log_period=LOG_PERIOD,
+    )
+
+
+def _file_hash(path: Path | None) -> str | None:
+    if path is None:
+        return None
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def _key(config: WalkConfig, checkpoint_hash: str | None) -> str:
+    """Hash of everything a run depends on: its parameters, the network, the robot's URDF
+    variant (its name holds the hash of the source and the feet's parameters) and the
+    simulation's behaviour version."""
+    params = config.describe() | {
+        "checkpoint": checkpoint_hash,
+        "urdf": foot_urdf(config.foot).name,
+        "simulation": SIMULATION_VERSION,
+    }
+    return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _run_one(config: WalkConfig, key: str, out_dir: Path, stem: str) -> dict[str, Any]:
+    """Worker: one walk, its three files written atomically; returns the summary."""
+    import torch
+
+    torch.set_num_threads(1)
+    result = run_walk(config)
+    summary = result.summary()
+    atomic_write(
+        out_dir / f"{stem}_log.csv.gz",
+        lambda p: result.log.to_csv(p, index=False, compression={"method": "gzip", "mtime": 0}),
+    )
+    atomic_write(
+        out_dir / f"{stem}_footholds.csv", lambda p: result.footholds.to_csv(p, index=False)
+    )
+    atomic_write_json(
+        out_dir / f"{stem}.json",
+        {"key": key, "summary": summary, "config": config.describe()},
+    )
+    return summary
+
+
+def run_platform(
+    profile,
+    checkpoint: Path | None,
+    out_dir: Path,
+    workers: int | None = None,
+    progress: bool = True,
+) -> pd.DataFrame:
+    """Run (or reuse) every condition of ``profile``'s experiment; one summary row per run."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if checkpoint is not None and not Path(checkpoint).is_file():
+        raise FileNotFoundError(f"no trained network at {checkpoint}: run notebook 04 first")
+    checkpoint_hash = _file_hash(checkpoint)
+    todo, rows = [], {}
+    for condition in conditions(profile):
+        config = walk_config(profile, condition, checkpoint)
+        key = _key(config, checkpoint_hash if config.checkpoint else None)
+        path = out_dir / f"{condition.stem}.json"
+        if path.is_file():
+            try:
+                stored = read_json(path)
+            except ValueError:
+                stored = {}
+            if stored.get("key") == key and (out_dir / f"{condition.stem}_log.csv.gz").is_file():
+                rows[condition] = stored["summary"]
+                continue
+        todo.append((condition, config, key))
+    if todo:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(todo), desc="platform runs", disable=not progress)
+        n = max(1, min(workers or profile.platform_workers, len(todo)))
+        env = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        saved = {k: os.environ.get(k) for k in env}
+        os.environ.update(env)
+        try:
+            with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
+                futures = {
+                    pool.submit(_run_one, config, key, out_dir, condition.stem): condition
+                    for condition, config, key in todo
+                }
+                for future in as_completed(futures):
+                    rows[futures[future]] = future.result()
+                    bar.update()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+            bar.close()
+    ordered = [rows[c] for c in conditions(profile)]
+    return pd.DataFrame(ordered)
+
+
+def load_run(
+    out_dir: Path, foot: str, planner: str, seed: int
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """A stored run's per-tick log and footholds."""
+    stem = Condition(foot, planner, seed).stem
+    log = pd.read_csv(Path(out_dir) / f"{stem}_log.csv.gz")
+    footholds = pd.read_csv(Path(out_dir) / f"{stem}_footholds.csv")
+    return log, footholds
+
+
+def experiment_metadata(profile, checkpoint: Path | None) -> dict[str, Any]:
+    return run_metadata(profile, checkpoint_sha256=_file_hash(checkpoint))
