@@ -13,6 +13,7 @@ from conftest import ROOT
 
 from replicate.pipeline import discover_notebooks, run_pipeline
 from replicate.profiles import profile_fields
+from replicate.results import ROWS, lookup, report_keys
 
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 
@@ -80,7 +81,7 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
 
 def test_notebooks_02_to_06_smoke_run_build_train_evaluate_and_walk(tmp_path):
     root = _copy_project(tmp_path)
-    run_pipeline("smoke", only=["02", "03", "04", "05", "06"], root=root, progress=False)
+    run_pipeline("smoke", start="02", root=root, progress=False)
     figures = root / "figures" / "smoke"
     dataset = json.loads((figures / "02_dataset_synthesis.json").read_text())["dataset"]
     assert dataset["labelled_maps_per_second"] > 0
@@ -123,7 +124,7 @@ def test_notebooks_02_to_06_smoke_run_build_train_evaluate_and_walk(tmp_path):
         for key in ("max_abs_roll_deg", "max_abs_pitch_deg", "mean_speed_mps", "travelled_m"):
             assert key in run
         assert not run["fell"]
-    assert len(platform["summary"]) == 2 and platform["paper"]["ball"]["ours"]["pitch"] == 3.98
+    assert len(platform["summary"]) == 4 and platform["paper"]["ball"]["ours"]["pitch"] == 3.98
     for name in (
         "platform.png",
         "platform_max_roll_pitch.png",
@@ -132,3 +133,10 @@ def test_notebooks_02_to_06_smoke_run_build_train_evaluate_and_walk(tmp_path):
         "fig10_13_snapshots.png",
     ):
         assert (figures / name).stat().st_size > 10_000
+    # results.md reports only keys that results.json holds (01 runs in its own test).
+    run_pipeline("smoke", only=["01"], root=root, progress=False)
+    merged = json.loads((figures / "results.json").read_text())
+    for key in report_keys():
+        lookup(merged, key)  # KeyError names the missing key
+    table = (figures / "results.md").read_text()
+    assert "not run" not in table and table.count("\n|") == len(ROWS) + 2

@@ -89,3 +89,30 @@ def test_cli_reports_failures_with_exit_status(project, monkeypatch, capsys):
     assert main(["--profile", "smoke", "--from", "09"]) == 1
     with pytest.raises(SystemExit):
         main(["--profile", "gigantic"])
+
+
+def test_rerun_skips_complete_notebooks_and_never_reuses_changed_ones(project):
+    logs: list[str] = []
+    run_pipeline("smoke", only=["01", "03"], root=project, progress=False, log=logs.append)
+    first = (project / "figures" / "smoke" / "01_first.json").stat().st_mtime_ns
+    logs.clear()
+    run_pipeline("smoke", only=["01", "03"], root=project, progress=False, log=logs.append)
+    assert sum("up to date" in line for line in logs) == 2
+    assert (project / "figures" / "smoke" / "01_first.json").stat().st_mtime_ns == first
+    # Another profile has its own keys: nothing of smoke's is reused for it.
+    logs.clear()
+    run_pipeline("paper", only=["01"], root=project, progress=False, log=logs.append)
+    assert not any("up to date" in line for line in logs)
+    # A changed notebook reruns, and so does everything after it.
+    _notebook(
+        project / "notebooks" / "01_first.ipynb", "y = 2", WRITE_NUMBERS.format(stem="01_first")
+    )
+    logs.clear()
+    run_pipeline("smoke", only=["01", "03"], root=project, progress=False, log=logs.append)
+    assert not any("up to date" in line for line in logs)
+    # --force reruns what is up to date.
+    logs.clear()
+    run_pipeline("smoke", only=["03"], root=project, progress=False, log=logs.append, force=True)
+    assert not any("up to date" in line for line in logs)
+    keys = json.loads((project / "data" / "smoke" / "pipeline_keys.json").read_text())
+    assert set(keys) == {"01_first", "03_last"}

@@ -15,6 +15,8 @@ the executed copy to open; the outputs of the notebooks before it are kept.
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -23,11 +25,13 @@ from pathlib import Path
 from typing import Any
 
 from replicate.environ import temporary_environ
-from replicate.paths import figures_dir, notebooks_dir, project_root, runs_dir
+from replicate.paths import data_dir, figures_dir, notebooks_dir, project_root, runs_dir
 from replicate.profiles import PROFILES, as_dict, get_profile
+from replicate.results import RESULTS_MD, write_results_md
 from replicate.storage import atomic_write_json, read_json
 
 RESULTS_FILE = "results.json"
+KEYS_FILE = "pipeline_keys.json"  # per profile, in data/<profile>/
 
 
 class NotebookFailed(RuntimeError):
@@ -139,6 +143,27 @@ def merge_results(profile_name: str, root: Path, seconds: dict[str, float]) -> P
     return atomic_write_json(path, merged)
 
 
+def notebook_key(notebook: Notebook, profile_name: str) -> str:
+    """What a notebook's outputs depend on: the notebook itself and every profile parameter."""
+    payload = (
+        notebook.path.read_bytes()
+        + json.dumps(as_dict(get_profile(profile_name)), sort_keys=True).encode()
+    )
+    return hashlib.sha256(payload).hexdigest()[:16]
+
+
+def _keys_path(profile_name: str, root: Path) -> Path:
+    # Beside the data (git-ignored): a fresh clone has none, so it runs everything.
+    return data_dir(profile_name, root) / KEYS_FILE
+
+
+def _read_keys(path: Path) -> dict[str, str]:
+    try:
+        return read_json(path) if path.is_file() else {}
+    except ValueError:
+        return {}
+
+
 def run_pipeline(
     profile_name: str,
     only: Sequence[str] | None = None,
@@ -146,10 +171,14 @@ def run_pipeline(
     root: Path | None = None,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    force: bool = False,
 ) -> Path:
     """Run the selected notebooks in order at ``profile_name``; returns ``results.json``'s path.
 
-    Raises :class:`NotebookFailed` at the first failing notebook (earlier outputs are kept).
+    Resume: a notebook is skipped when it completed before with the same key (the notebook's
+    bytes and all the profile's parameters, :func:`notebook_key`), its JSON is there, and no
+    notebook before it ran in this call; ``force`` runs everything. Raises
+    :class:`NotebookFailed` at the first failing notebook (earlier outputs are kept).
     """
     get_profile(profile_name)  # validate before anything runs
     root = (root or project_root()).resolve()
@@ -157,17 +186,32 @@ def run_pipeline(
     if not notebooks:
         raise ValueError(f"no notebooks to run under {notebooks_dir(root)}")
     results = figures_dir(profile_name, root) / RESULTS_FILE
+    keys_path = _keys_path(profile_name, root)
+    keys = _read_keys(keys_path)
+    ran = False
     for nb in notebooks:
+        key = notebook_key(nb, profile_name)
+        output = figures_dir(profile_name, root) / f"{nb.stem}.json"
+        if not force and not ran and keys.get(nb.stem) == key and output.is_file():
+            log(f"[{profile_name}] {nb.stem} is up to date (same notebook and parameters): skipped")
+            continue
         log(f"[{profile_name}] running {nb.path.name}")
+        keys.pop(nb.stem, None)
+        atomic_write_json(keys_path, keys)
         t0 = time.perf_counter()
         executed = execute_notebook(nb, profile_name, root, progress=progress)
         seconds = time.perf_counter() - t0
+        ran = True
+        keys[nb.stem] = key
+        atomic_write_json(keys_path, keys)
         results = merge_results(profile_name, root, {nb.stem: round(seconds, 2)})
+        write_results_md(profile_name, root)
         log(f"[{profile_name}] {nb.stem} done in {seconds:.1f} s -> {executed}")
     log(
         f"\nExecuted notebooks: {runs_dir(profile_name, root)}\n"
         f"Figures:            {figures_dir(profile_name, root)}\n"
-        f"Results:            {results}"
+        f"Results:            {results}\n"
+        f"Results table:      {results.with_name(RESULTS_MD)}"
     )
     return results
 
@@ -181,9 +225,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     group.add_argument("--only", nargs="+", metavar="NN", help="run only these notebooks")
     group.add_argument("--from", dest="start", metavar="NN", help="run from this notebook on")
     parser.add_argument("--no-progress", action="store_true", help="hide papermill's bars")
+    parser.add_argument(
+        "--force", action="store_true", help="rerun notebooks that are up to date as well"
+    )
     args = parser.parse_args(argv)
     try:
-        run_pipeline(args.profile, args.only, args.start, progress=not args.no_progress)
+        run_pipeline(
+            args.profile, args.only, args.start, progress=not args.no_progress, force=args.force
+        )
     except (NotebookFailed, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
