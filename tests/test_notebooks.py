@@ -75,7 +75,7 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
     again = _copy_project(tmp_path / "b")
     run_pipeline("smoke", only=["01"], root=again, progress=False)
     for path in sorted(figures.glob("*")):
-        if path.name != "results.json":  # holds wall times
+        if path.name not in ("results.json", "results.md"):  # they hold wall times
             assert path.read_bytes() == (again / "figures" / "smoke" / path.name).read_bytes()
 
 
@@ -116,10 +116,8 @@ def test_notebooks_02_to_06_smoke_run_build_train_evaluate_and_walk(tmp_path):
     ):
         assert (figures / name).stat().st_size > 10_000
     platform = json.loads((figures / "06_platform_runs.json").read_text())["platform"]
-    assert {(r["foot"], r["planner"]) for r in platform["runs"]} == {
-        ("ball", "cnn"),
-        ("ball", "baseline"),
-    }
+    conditions = {(r["foot"], r["planner"]) for r in platform["runs"]}
+    assert conditions == {(f, p) for f in ("ball", "soft") for p in ("cnn", "baseline")}
     for run in platform["runs"]:
         for key in ("max_abs_roll_deg", "max_abs_pitch_deg", "mean_speed_mps", "travelled_m"):
             assert key in run
