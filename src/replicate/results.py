@@ -61,8 +61,11 @@ def _platform(foot: str, planner: str) -> str:
 
 def _pitch_roll(row: dict[str, Any]) -> str:
     return (
-        f"pitch {_ci(row, 'max_abs_pitch_deg')}, roll {_ci(row, 'max_abs_roll_deg')} "
-        f"({row['runs']} runs, {row['stuck']} stuck, {row['falls']} fell)"
+        f"whole run: pitch {_ci(row, 'max_abs_pitch_deg')}, roll {_ci(row, 'max_abs_roll_deg')}; "
+        f"first 1 m: pitch {_ci(row, 'max_abs_pitch_deg_1m')}, "
+        f"roll {_ci(row, 'max_abs_roll_deg_1m')} "
+        f"({row['runs']} runs, {row['stuck']} stuck, {row['falls']} fell, "
+        f"{row['travelled_m']:.2f} m travelled on average)"
     )
 
 

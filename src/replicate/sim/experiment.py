@@ -22,6 +22,7 @@ from typing import Any
 import pandas as pd
 
 from replicate.sim.feet import FEET, foot_urdf
+from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within
 from replicate.sim.walk import PLANNERS, SIMULATION_VERSION, WalkConfig, run_walk
 from replicate.storage import atomic_write, atomic_write_json, read_json, run_metadata
 
@@ -119,7 +120,9 @@ def run_platform(
     workers: int | None = None,
     progress: bool = True,
 ) -> pd.DataFrame:
-    """Run (or reuse) every condition of ``profile``'s experiment; one summary row per run."""
+    """Run (or reuse) every condition of ``profile``'s experiment; one summary row per run, with
+    the max |roll| and |pitch| over the first :data:`COMMON_DISTANCE` added from its log (the
+    like-for-like comparison when some runs stop early)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if checkpoint is not None and not Path(checkpoint).is_file():
@@ -163,7 +166,14 @@ def run_platform(
                 else:
                     os.environ[k] = v
             bar.close()
-    ordered = [rows[c] for c in conditions(profile)]
+    ordered = []
+    for condition in conditions(profile):
+        row = dict(rows[condition])
+        log, _ = load_run(out_dir, condition.foot, condition.planner, condition.seed)
+        row["max_abs_roll_deg_1m"] = max_abs_within(log, "roll")
+        row["max_abs_pitch_deg_1m"] = max_abs_within(log, "pitch")
+        row["reached_1m"] = bool(row["travelled_m"] >= COMMON_DISTANCE)
+        ordered.append(row)
     return pd.DataFrame(ordered)
 
 

@@ -37,6 +37,27 @@ def smoothed_over_distance(
     return grid, np.convolve(padded, kernel, mode="valid")
 
 
+#: Stretch over which every run is compared like for like (runs that stop early cover less) [m].
+COMMON_DISTANCE = 1.0
+
+
+def max_abs_within(
+    log: pd.DataFrame,
+    key: str,
+    distance: float = COMMON_DISTANCE,
+    window: float = SMOOTHING_DISTANCE,
+) -> float:
+    """Max |``key``| [deg] of the moving average over the first ``distance`` metres travelled."""
+    walking = log[log["phase"] != "settle"]
+    if len(walking) < 2:
+        return math.nan
+    grid, smooth = smoothed_over_distance(
+        walking["travelled"].to_numpy(), walking[key].to_numpy(), window
+    )
+    inside = grid <= distance
+    return max_abs_deg(smooth[inside]) if inside.any() else math.nan
+
+
 def max_abs_deg(values_rad: np.ndarray) -> float:
     values = np.asarray(values_rad, dtype=float)
     return float(np.degrees(np.max(np.abs(values)))) if values.size else math.nan
@@ -55,8 +76,9 @@ def mean_interval(values, confidence: float = 0.95) -> tuple[float, float, float
 
 
 def summarise_runs(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per (foot, planner): mean and 95 % interval of max |roll|, |pitch| (smoothed and raw),
-    speed and travelled distance, and counts of falls and stuck runs."""
+    """Per (foot, planner): mean and 95 % interval of max |roll|, |pitch| (smoothed, raw, and
+    over the first :data:`COMMON_DISTANCE`), speed and travelled distance, and counts of falls
+    and stuck runs."""
     rows = []
     for (foot, planner), group in runs.groupby(["foot", "planner"], sort=False):
         row = {"foot": foot, "planner": planner, "runs": len(group)}
@@ -68,6 +90,8 @@ def summarise_runs(runs: pd.DataFrame) -> pd.DataFrame:
             "mean_speed_mps",
             "travelled_m",
             "max_slip_m",
+            "max_abs_roll_deg_1m",
+            "max_abs_pitch_deg_1m",
         ):
             mean, low, high = mean_interval(group[key])
             row[key] = mean
