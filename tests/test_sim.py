@@ -241,7 +241,9 @@ def test_platform_experiment_resumes_and_never_reuses_changed_runs(tmp_path):
     from replicate.profiles import get_profile
     from replicate.sim.experiment import run_platform
 
-    cfg = get_profile("smoke", platform_planners="baseline", platform_distance=0.15)
+    cfg = get_profile(
+        "smoke", platform_feet="ball", platform_planners="baseline", platform_distance=0.15
+    )
     first = run_platform(cfg, None, tmp_path, workers=1, progress=False)
     assert len(first) == 1 and first["planner"].iloc[0] == "baseline"
     stored = sorted(p.name for p in tmp_path.iterdir())
@@ -254,7 +256,9 @@ def test_platform_experiment_resumes_and_never_reuses_changed_runs(tmp_path):
     again = run_platform(cfg, None, tmp_path, workers=1, progress=False)
     assert (tmp_path / "ball_baseline_00.json").stat().st_mtime_ns == mtime  # reused
     assert again["travelled_m"].iloc[0] == first["travelled_m"].iloc[0]
-    longer = get_profile("smoke", platform_planners="baseline", platform_distance=0.2)
+    longer = get_profile(
+        "smoke", platform_feet="ball", platform_planners="baseline", platform_distance=0.2
+    )
     run_platform(longer, None, tmp_path, workers=1, progress=False)
     assert (tmp_path / "ball_baseline_00.json").stat().st_mtime_ns != mtime  # redone
     with pytest.raises(ValueError, match="platform feet"):
