@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import pickle
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -110,3 +113,33 @@ def test_corrupt_or_foreign_checkpoints_give_a_clear_error(small_dataset, tmp_pa
     with pytest.raises(FileNotFoundError):
         load_checkpoint(tmp_path / "missing.pt")
     assert np.isfinite(load_checkpoint(good)["best"]["val_loss"])
+
+
+def test_torchrun_data_parallel_trains_in_step_on_two_processes(small_dataset, tmp_path):
+    """Under torchrun (gloo on the CPU) both processes end with the same weights, rank 0 writes
+    the checkpoints, and the run is the configured number of epochs."""
+    script = tmp_path / "ddp.py"
+    script.write_text(
+        "import hashlib, os, sys, torch\n"
+        "from replicate.train import TrainConfig, load_checkpoint, train\n"
+        "cfg = TrainConfig(epochs=2, batch_size=4, rows_per_epoch=16, minutes=0.0)\n"
+        "best = train(sys.argv[1], sys.argv[2], cfg, device='cpu', progress=False)\n"
+        "state = load_checkpoint(os.path.join(sys.argv[2], 'last.pt'))['model_state']\n"
+        "digest = hashlib.sha256(b''.join(v.numpy().tobytes() for v in state.values()))\n"
+        "open(os.path.join(sys.argv[2], 'rank' + os.environ['RANK']), 'w')"
+        ".write(digest.hexdigest())\n"
+    )
+    out = tmp_path / "model"
+    torchrun = [sys.executable, "-m", "torch.distributed.run", "--standalone"]
+    done = subprocess.run(
+        [*torchrun, "--nproc_per_node=2", str(script), str(small_dataset), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (out / "rank0").read_text() == (out / "rank1").read_text()
+    state = load_checkpoint(out / "last.pt")
+    assert state["epoch"] == 1 and state["finished"]
+    assert len((out / "history.csv").read_text().splitlines()) == 3

@@ -16,14 +16,23 @@ as an uninterrupted one.
 
 Checkpoints ``best.pt`` (lowest validation loss) and ``last.pt`` hold plain tensors and Python
 values only, are written atomically and are read with ``torch.load(weights_only=True)``.
+
+Several GPUs: launched by ``torchrun`` (``WORLD_SIZE`` > 1), :func:`train` runs PyTorch's
+distributed data parallel: each process takes every ``WORLD_SIZE``-th row of the epoch's order
+(so one step sees ``batch_size x WORLD_SIZE`` samples; the learning rate is not rescaled),
+gradients are averaged, rank 0 writes the checkpoints and the history, and rank 0's stopping
+decision is broadcast. ``python -m replicate.train --profile paper`` is the entry point.
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import math
+import os
 import pickle
+import sys
 import time
 import zipfile
 from dataclasses import asdict, dataclass
@@ -247,7 +256,13 @@ def train(
     """
     from tqdm.auto import tqdm
 
+    world, rank, started = _distributed(device)
+    if device is None and world > 1 and torch.cuda.is_available():
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
     device = torch.device(device) if device is not None else default_device()
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
+    progress = progress and rank == 0
     dataset_dir, out_dir = Path(dataset_dir), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     data = Dataset(dataset_dir)
@@ -283,7 +298,13 @@ def train(
         torch.set_rng_state(state["rng"])
         history, best, start_epoch = state["history"], state["best"], state["epoch"] + 1
         if state.get("finished"):
+            _finish(started)
             return best_path
+    net = model
+    if world > 1:
+        net = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[device.index] if device.type == "cuda" else None
+        )
 
     base = {
         "format": CHECKPOINT_FORMAT,
@@ -303,6 +324,8 @@ def train(
         t0 = time.perf_counter()
         model.train()
         order = train_rows.order(config.seed, epoch, config.rows_per_epoch)
+        if world > 1:  # every rank the same number of steps, on disjoint rows
+            order = order[rank : len(order) // world * world : world]
         steps = range(0, len(order), config.batch_size)
         bar = tqdm(
             steps, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress, leave=False
@@ -311,11 +334,11 @@ def train(
         for start in bar:
             x, f, y = train_rows.batch(order[start : start + config.batch_size], device)
             optimizer.zero_grad(set_to_none=True)
-            loss = weighted_loss(model(x, f), y, weights, config.ordinal)
+            loss = weighted_loss(net(x, f), y, weights, config.ordinal)
             loss.backward()
             optimizer.step()
-            total += float(loss) * len(x)
-            bar.set_postfix(loss=f"{float(loss):.3f}")
+            total += float(loss.detach()) * len(x)
+            bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
         lr = optimizer.param_groups[0]["lr"]
         scheduler.step()
         val_loss, val_acc = evaluate_loss(model, val_rows, weights, config.ordinal, device)
@@ -339,6 +362,10 @@ def train(
             stale += 1
         out_of_time = config.minutes > 0 and elapsed >= 60 * config.minutes
         finished = epoch + 1 == config.epochs or stale >= config.patience or out_of_time
+        if world > 1:  # rank 0 decides (wall times differ between processes)
+            flag = torch.tensor([float(finished)], device=device)
+            torch.distributed.broadcast(flag, 0)
+            finished = bool(flag.item())
         payload = {
             **base,
             "model_state": model.state_dict(),
@@ -350,10 +377,11 @@ def train(
             "best": best,
             "finished": finished,
         }
-        if improved:
-            save_checkpoint(best_path, payload)
-        save_checkpoint(last_path, payload)
-        _write_history(out_dir / "history.csv", history)
+        if rank == 0:
+            if improved:
+                save_checkpoint(best_path, payload)
+            save_checkpoint(last_path, payload)
+            _write_history(out_dir / "history.csv", history)
         if progress:
             print(
                 f"epoch {epoch + 1}: train {history[-1]['train_loss']:.4f}, val {val_loss:.4f}, "
@@ -361,4 +389,46 @@ def train(
             )
         if finished or (stop_after_epochs and epoch + 1 - start_epoch >= stop_after_epochs):
             break
+    _finish(started)
     return best_path
+
+
+def _distributed(device) -> tuple[int, int, bool]:
+    """``(world size, rank, whether this call started the process group)`` under torchrun."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return 1, 0, False
+    dist = torch.distributed
+    if dist.is_initialized():
+        return world, dist.get_rank(), False
+    cuda = torch.cuda.is_available() and (device is None or torch.device(device).type == "cuda")
+    dist.init_process_group("nccl" if cuda else "gloo")
+    return world, dist.get_rank(), True
+
+
+def _finish(started: bool) -> None:
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.barrier()
+        if started:
+            torch.distributed.destroy_process_group()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m replicate.train --profile P``: train on ``data/P/dataset`` into
+    ``data/P/model`` (also under ``torchrun --nproc_per_node=N -m replicate.train``)."""
+    from replicate.paths import data_dir
+
+    parser = argparse.ArgumentParser(prog="python -m replicate.train", description=main.__doc__)
+    parser.add_argument("--profile", default="default")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    config = TrainConfig.from_profile(args.profile)
+    folder = data_dir(get_profile(args.profile).name)
+    best = train(folder / "dataset", folder / "model", config, progress=not args.no_progress)
+    if int(os.environ.get("RANK", "0")) == 0:
+        print(f"best checkpoint: {best}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
