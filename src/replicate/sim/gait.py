@@ -9,8 +9,6 @@ its centre of mass lies inside the support triangle of the three stance feet shr
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 
 from replicate.kinematics.model import LEGS
@@ -142,7 +140,3 @@ def first_step_lengths(
         leg: float(np.linalg.norm(np.asarray(nominal_first[leg])[:2] - current[leg][:2]))
         for leg in LEGS
     }
-
-
-def stance_legs(swing: str) -> Sequence[str]:
-    return [leg for leg in LEGS if leg != swing]

@@ -98,19 +98,6 @@ class ElevationMapper:
             out[sl] = np.where(body == self.terrain, z, np.nan)
         return out.reshape(x.shape)
 
-    def scan(self, centre: tuple[float, float]) -> Patch:
-        """The ``cells x cells`` patch centred on world ``centre`` (the swing leg's hip)."""
-        n, r = self.cells, self.resolution
-        offsets = (np.arange(n) - (n - 1) / 2) * r
-        x = centre[0] + offsets[:, None] + 0 * offsets[None, :]
-        y = centre[1] + 0 * offsets[:, None] + offsets[None, :]
-        heights = self.heights_at(x, y)
-        if self.noise_std > 0:
-            heights = heights + self.rng.normal(0.0, self.noise_std, heights.shape)
-        if self.dropout > 0:
-            heights = np.where(self.rng.random(heights.shape) < self.dropout, np.nan, heights)
-        return Patch(heights, (float(centre[0]), float(centre[1])), r)
-
 
 class ElevationMap:
     """A world-fixed 2 cm elevation grid fused from :class:`ElevationMapper` scans.

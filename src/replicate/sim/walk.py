@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pybullet as pb
+from scipy.ndimage import maximum_filter
 
 from replicate.foot import get_foot
 from replicate.kinematics.model import LEGS
@@ -513,16 +514,12 @@ def _terrain_max(patch: Patch, start: np.ndarray, end: np.ndarray) -> float:
     n = patch.heights.shape[0]
     s = np.linspace(0.0, 1.0, 25)[:, None]
     xy = start[:2] + (end[:2] - start[:2]) * s
-    i = np.rint((xy[:, 0] - patch.centre[0]) / patch.resolution + (n - 1) / 2).astype(int)
-    j = np.rint((xy[:, 1] - patch.centre[1]) / patch.resolution + (n - 1) / 2).astype(int)
+    i = np.clip(np.rint((xy[:, 0] - patch.centre[0]) / patch.resolution + (n - 1) / 2), 0, n - 1)
+    j = np.clip(np.rint((xy[:, 1] - patch.centre[1]) / patch.resolution + (n - 1) / 2), 0, n - 1)
     r = math.ceil(0.05 / patch.resolution)
-    values = []
-    for di in range(-r, r + 1):
-        for dj in range(-r, r + 1):
-            ii, jj = np.clip(i + di, 0, n - 1), np.clip(j + dj, 0, n - 1)
-            values.append(patch.heights[ii, jj])
-    stacked = np.concatenate(values)
-    finite = stacked[np.isfinite(stacked)]
+    heights = np.where(np.isnan(patch.heights), -np.inf, patch.heights)
+    highest = maximum_filter(heights, size=2 * r + 1, mode="nearest")[i.astype(int), j.astype(int)]
+    finite = highest[np.isfinite(highest)]
     return float(finite.max()) if finite.size else max(float(start[2]), float(end[2]))
 
 
