@@ -117,16 +117,21 @@ def test_feet_variants_load_with_pinocchio_mass(client, foot):
     assert (len(robot.passive_ids) > 0) == (foot != "ball")
 
 
+def _stand(client, robot: Robot, seconds: float) -> None:
+    """Hold the SRDF standing pose for ``seconds`` of simulated time."""
+    q = np.array([standing_pose(leg) for leg in LEGS])
+    robot.reset_joints(q)
+    for _ in range(round(seconds / walk.TIME_STEP)):
+        robot.command(q)
+        robot.apply_springs()
+        pb.stepSimulation(physicsClientId=client)
+
+
 @pytest.mark.parametrize("foot", FEET)
 def test_each_foot_stands_five_seconds(client, foot):
     terrain = load_terrain(client, flat_ground())
     robot = Robot(client, foot, [0, 0, 0.545])
-    q = np.array([standing_pose(leg) for leg in LEGS])
-    robot.reset_joints(q)
-    for _ in range(5000):
-        robot.command(q)
-        robot.apply_springs()
-        pb.stepSimulation(physicsClientId=client)
+    _stand(client, robot, 5.0)
     state = robot.base_state()
     assert state.position[2] == pytest.approx(0.540, abs=0.01)
     assert np.degrees(np.abs(state.rpy[:2])).max() < 1.0
@@ -277,12 +282,7 @@ def test_soft_sole_segments_follow_a_bump_under_load(client):
         h = np.where(r < 1, bump_height * 0.5 * (1 + np.cos(np.pi * np.minimum(r, 1))), 0.0)
         terrain = load_terrain(client, Heightfield(h, 0.01, (-1.0, -0.75)))
         robot = Robot(client, "soft", [0, 0, 0.545 + bump_height + 0.01])
-        q = np.array([standing_pose(leg) for leg in LEGS])
-        robot.reset_joints(q)
-        for _ in range(2000):
-            robot.command(q)
-            robot.apply_springs()
-            pb.stepSimulation(physicsClientId=client)
+        _stand(client, robot, 2.0)
         assert robot.contact_forces(terrain)[0] > 100  # the foot carries load
         angles = robot.passive_positions()
         pb.removeBody(robot.id, physicsClientId=client)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import json
 import multiprocessing as mp
-import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any
 
 import pandas as pd
 
+from replicate.environ import temporary_environ
 from replicate.sim.feet import FEET, foot_urdf
 from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within
 from replicate.sim.walk import PLANNERS, SIMULATION_VERSION, WalkConfig, run_walk
@@ -147,11 +147,12 @@ def run_platform(
 
         bar = tqdm(total=len(todo), desc="platform runs", disable=not progress)
         n = max(1, min(workers or profile.platform_workers, len(todo)))
-        env = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-        saved = {k: os.environ.get(k) for k in env}
-        os.environ.update(env)
+        one_thread = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
         try:
-            with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
+            with (
+                temporary_environ(**one_thread),
+                ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool,
+            ):
                 futures = {
                     pool.submit(_run_one, config, key, out_dir, condition.stem): condition
                     for condition, config, key in todo
@@ -160,11 +161,6 @@ def run_platform(
                     rows[futures[future]] = future.result()
                     bar.update()
         finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
             bar.close()
     ordered = []
     for condition in conditions(profile):

@@ -186,17 +186,17 @@ def _sole_links(leg: str, foot: str) -> list[ET.Element]:
             _level_ankle(leg),
         ),
         _link(f"{leg}_ANKLE", MASSES["ankle"]),
+        _joint(
+            f"{leg}_ANKLE_ROLL",
+            f"{leg}_ANKLE",
+            f"{leg}_SOLE",
+            (0.0, 0.0, 0.0),
+            "1 0 0",
+            SPRINGS["ANKLE_ROLL"].limit,
+        ),
     ]
     if foot == "flat":
         elements += [
-            _joint(
-                f"{leg}_ANKLE_ROLL",
-                f"{leg}_ANKLE",
-                f"{leg}_SOLE",
-                (0.0, 0.0, 0.0),
-                "1 0 0",
-                SPRINGS["ANKLE_ROLL"].limit,
-            ),
             _link(
                 f"{leg}_SOLE",
                 MASSES["flat_sole"],
@@ -207,17 +207,9 @@ def _sole_links(leg: str, foot: str) -> list[ET.Element]:
         ]
         return elements
     plate = SOLE_LENGTH - 2 * SOFT_SEGMENT
-    elements += [
-        _joint(
-            f"{leg}_ANKLE_ROLL",
-            f"{leg}_ANKLE",
-            f"{leg}_SOLE",
-            (0.0, 0.0, 0.0),
-            "1 0 0",
-            SPRINGS["ANKLE_ROLL"].limit,
-        ),
-        _link(f"{leg}_SOLE", MASSES["plate"], (plate, SOLE_WIDTH, SOLE_THICKNESS), (0, 0, sole_z)),
-    ]
+    elements.append(
+        _link(f"{leg}_SOLE", MASSES["plate"], (plate, SOLE_WIDTH, SOLE_THICKNESS), (0, 0, sole_z))
+    )
     for name, sign in (("TOE", 1.0), ("HEEL", -1.0)):
         hinge = (sign * plate / 2, 0.0, sole_z)
         elements += [

@@ -108,8 +108,8 @@ class Robot:
             links[info[12].decode()] = j
         self.joint_index = names
         self.actuated = np.array([[names[f"{leg}_{j}"] for j in JOINTS] for leg in LEGS])  # (4, 3)
-        self.passive = [(j, passive_joint_spring(n)) for n, j in names.items()]
-        self.passive = [(j, s) for j, s in self.passive if s is not None]
+        springs = {j: passive_joint_spring(n) for n, j in names.items()}
+        self.passive = [(j, s) for j, s in springs.items() if s is not None]
         self.passive_ids = [j for j, _ in self.passive]
         self._k = np.array([s.stiffness for _, s in self.passive])
         self._d = np.array([s.damping for _, s in self.passive])

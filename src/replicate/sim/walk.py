@@ -32,7 +32,7 @@ import pybullet as pb
 from scipy.ndimage import maximum_filter
 
 from replicate.foot import get_foot
-from replicate.kinematics.model import LEGS
+from replicate.kinematics.model import LEGS, standing_pose
 from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner, position_cell
 from replicate.sim import gait
 from replicate.sim.feet import CONTACT_OFFSET, FEET
@@ -193,8 +193,6 @@ class _Walker:
         self.start = self.rng.uniform(-jitter, jitter, 2) if jitter > 0 else np.zeros(2)
         ground = float(self.field.height_at(self.start[0], self.start[1]))
         self.robot = Robot(self.client, config.foot, [*self.start, ground + SPAWN_HEIGHT])
-        from replicate.kinematics import standing_pose
-
         self.q_cmd = np.array([standing_pose(leg) for leg in LEGS])
         self.robot.reset_joints(self.q_cmd)
         h = self.field.heights
