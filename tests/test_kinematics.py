@@ -18,7 +18,7 @@ from replicate.kinematics import (
     workspace_margin,
 )
 from replicate.kinematics.collision import _max_filters
-from replicate.kinematics.model import robot_model
+from replicate.kinematics.model import JOINT_MIRROR, inverse_legs, robot_model
 from replicate.kinematics.workspace import build_workspace, workspace_grid
 
 #: SRDF "standing" pose per leg (HAA, HFE, KFE).
@@ -130,6 +130,27 @@ def test_legs_are_mirror_images_of_lf(leg):
         np.stack([lf.lower_limits, lf.upper_limits]) * np.array(Q_MIRROR[leg]), axis=0
     )
     np.testing.assert_allclose(mirrored_limits, [other.lower_limits, other.upper_limits])
+    assert JOINT_MIRROR[leg] == Q_MIRROR[leg]
+
+
+def test_inverse_legs_equals_each_legs_own_inverse():
+    rng = np.random.default_rng(8)
+    # Reachable and unreachable points around every hip (about a quarter outside the workspace).
+    p = np.stack([leg_kinematics(leg).hip + rng.uniform(-0.45, 0.45, (2000, 3)) for leg in LEGS])
+    p[..., 2] -= 0.3
+    q, ok = inverse_legs(p)
+    assert q.shape == (4, 2000, 3) and ok.shape == (4, 2000)
+    assert 0.1 < ok.mean() < 0.9
+    for k, leg in enumerate(LEGS):
+        q_leg, ok_leg = leg_kinematics(leg).inverse(p[k])
+        np.testing.assert_array_equal(ok[k], ok_leg)
+        np.testing.assert_allclose(q[k][ok_leg], q_leg[ok_leg], atol=1e-12)
+    q1, ok1 = inverse_legs(p[:, 0])
+    np.testing.assert_allclose(q1[ok1], q[:, 0][ok1], atol=0)
+    with pytest.raises(ValueError, match=r"shape \(4, 3\)"):
+        inverse_legs(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="NaN"):
+        inverse_legs(np.full((4, 3), np.nan))
 
 
 def _rough_map(seed: int = 4, hip_height: float = 0.54) -> np.ndarray:

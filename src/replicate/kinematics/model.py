@@ -379,3 +379,40 @@ class LegKinematics:
 def leg_kinematics(leg: str) -> LegKinematics:
     """The (cached) :class:`LegKinematics` of a leg."""
     return LegKinematics(check_leg(leg))
+
+
+#: Sign flips of (HAA, HFE, KFE) that map a leg's joint angles onto LF's at mirrored positions:
+#: q_leg(p) = JOINT_MIRROR[leg] * q_LF(mirror(p)) (ANYmal C is mirror-symmetric; tested).
+JOINT_MIRROR = {leg: (my, mx, mx) for leg, (mx, my) in MIRROR.items()}
+
+
+def inverse_legs(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse kinematics of all four legs in one vectorised call (LF's solver on mirrored
+    positions), equal to each leg's :meth:`LegKinematics.inverse`.
+
+    Parameters
+    ----------
+    p : ndarray, shape (4, 3) or (4, N, 3)
+        FOOT frame positions in the base frame [m], legs in ``LEGS`` order.
+
+    Returns
+    -------
+    q : ndarray, shape (4, 3) or (4, N, 3)
+        ``(HAA, HFE, KFE)`` [rad]; NaN where unreachable.
+    ok : ndarray, shape (4,) or (4, N), bool
+        Reachable and within the leg's joint limits.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    if p.ndim not in (2, 3) or p.shape[0] != len(LEGS) or p.shape[-1] != 3:
+        raise ValueError(f"p must have shape (4, 3) or (4, N, 3) (legs {LEGS}), got {p.shape}")
+    single = p.ndim == 2
+    points = p[:, None] if single else p
+    reference = leg_kinematics("LF")
+    hips = np.stack([leg_kinematics(leg).hip for leg in LEGS])[:, None]  # (4, 1, 3)
+    mirror = np.array([[*MIRROR[leg], 1.0] for leg in LEGS])[:, None]  # (4, 1, 3)
+    signs = np.array([JOINT_MIRROR[leg] for leg in LEGS], dtype=np.float64)[:, None]
+    mirrored = reference.hip + (points - hips) * mirror
+    q, ok = reference.inverse(mirrored.reshape(-1, 3))
+    q = q.reshape(points.shape) * signs
+    ok = ok.reshape(points.shape[:2])
+    return (q[:, 0], ok[:, 0]) if single else (q, ok)

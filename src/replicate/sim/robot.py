@@ -10,6 +10,7 @@ Facts this module handles (measured here):
 - Actuated joints (HAA, HFE, KFE) run PyBullet's position control capped at the URDF's 80 N m.
 - Passive sole joints (:data:`replicate.sim.feet.SPRINGS`) have their motors disabled and get
   ``tau = -k q - d qdot`` as explicit torques before every step.
+- Only touching contact points go to the solver (:data:`CONTACT_PROCESSING_THRESHOLD`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,12 @@ VELOCITY_GAIN = 1.0
 SPAWN_HEIGHT = 0.545
 #: Coulomb friction of feet and terrain.
 FRICTION = 0.8
+#: Contact points are handed to the solver only once they touch (distance <= 0). PyBullet's
+#: default also solves every speculative point within the 2 cm breaking threshold: on the 1 cm
+#: heightfield three of four sole contact points are such (measured here), and skipping them
+#: doubles the flat and soft feet's simulation speed. At 1 ms a foot moving 0.5 m/s travels
+#: 0.5 mm per step, far less than the 8 mm sole spheres, so nothing tunnels.
+CONTACT_PROCESSING_THRESHOLD = 0.0
 
 
 @contextlib.contextmanager
@@ -120,7 +127,13 @@ class Robot:
         }
         self._leg_of_link = {link: leg for leg, ids in self.contact_links.items() for link in ids}
         for link in [-1, *range(pb.getNumJoints(self.id, physicsClientId=client))]:
-            pb.changeDynamics(self.id, link, lateralFriction=FRICTION, physicsClientId=client)
+            pb.changeDynamics(
+                self.id,
+                link,
+                lateralFriction=FRICTION,
+                contactProcessingThreshold=CONTACT_PROCESSING_THRESHOLD,
+                physicsClientId=client,
+            )
         if self.passive_ids:
             pb.setJointMotorControlArray(
                 self.id,

@@ -32,7 +32,7 @@ import pybullet as pb
 from scipy.ndimage import maximum_filter
 
 from replicate.foot import get_foot
-from replicate.kinematics.model import LEGS, standing_pose
+from replicate.kinematics.model import LEGS, inverse_legs, standing_pose
 from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner, position_cell
 from replicate.sim import gait
 from replicate.sim.feet import CONTACT_OFFSET, FEET
@@ -43,7 +43,7 @@ from replicate.sim.world import Heightfield, as_heightfield, load_terrain
 
 PLANNERS = ("cnn", "oracle", "baseline")
 #: Bump when the controller's behaviour changes: stored platform runs are keyed by it.
-SIMULATION_VERSION = 1
+SIMULATION_VERSION = 2
 TIME_STEP = 1e-3  # [s]
 CONTROL_EVERY = 4  # physics steps per control update (250 Hz)
 SOLVER_ITERATIONS = 10
@@ -242,14 +242,9 @@ class _Walker:
 
     def _control(self) -> None:
         """Joint targets: every foot's target in the planned base frame through the IK."""
-        rotation = self.base_rotation
-        for k, leg in enumerate(LEGS):
-            local = (self.targets[k] - self.base_pos) @ rotation
-            q, ok = self.robot.kinematics[leg].inverse(local[None])
-            if ok[0]:
-                self.q_cmd[k] = q[0]
-            else:
-                self.ik_failures += 1
+        q, ok = inverse_legs((self.targets - self.base_pos) @ self.base_rotation)
+        self.q_cmd[ok] = q[ok]
+        self.ik_failures += int((~ok).sum())
         self.robot.command(self.q_cmd)
 
     def _check_fall(self) -> bool:
