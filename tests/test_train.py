@@ -13,7 +13,10 @@ import pytest
 import torch
 from conftest import training_batch
 
+from replicate.foot import training_feet
 from replicate.model import FootholdNet
+from replicate.planner import OraclePlanner
+from replicate.shards import Dataset
 from replicate.train import (
     CheckpointError,
     TrainConfig,
@@ -76,6 +79,15 @@ def test_checkpoint_round_trip_and_resume_equal_an_uninterrupted_run(small_datas
         assert torch.equal(value, saved[key])
     ckpt = load_checkpoint(straight)
     assert ckpt["class_table"]["upper"][-1] == 255 and ckpt["normalisers"]["cx2"] > 0
+    # The oracle of a checkpoint is exactly what the network learnt: it reproduces the labels.
+    oracle = OraclePlanner.from_checkpoint(straight)
+    data = Dataset(small_dataset)
+    for row, foot in enumerate(training_feet()):
+        elevation, cp_cr, label = data[row]
+        assert tuple(cp_cr) == pytest.approx((foot.cp, foot.cr))
+        levels = oracle.cost_map(elevation.astype(np.float32), foot)
+        expected = np.where(np.isfinite(levels), np.rint(levels), 255)
+        np.testing.assert_array_equal(expected, label)
     assert (tmp_path / "a" / "history.csv").read_text().startswith("epoch,train_loss")
     # Another config never resumes a run silently.
     with pytest.raises(ValueError, match="another dataset or config"):

@@ -55,6 +55,7 @@ from replicate.cost import (
 )
 from replicate.environ import temporary_environ
 from replicate.foot import FLAT, FootShape, training_feet, unseen_feet
+from replicate.kinematics.cost import MARGIN_SCALE
 from replicate.paths import data_dir
 from replicate.profiles import Profile, get_profile
 from replicate.shards import (
@@ -95,7 +96,7 @@ class DatasetConfig:
     normaliser_percentiles: tuple[float, float] = (1.0, 99.0)
     normaliser_fit_quantile: float = 75.0  # [%] cells with J_f up to this percentile set them
     quantisation_percentile: float = 99.0
-    margin_scale: float = 0.05  # [m] of J_K = exp(-K_M / margin_scale)
+    margin_scale: float = MARGIN_SCALE  # [m] of J_K = exp(-K_M / margin_scale)
     version: int = field(default=DATASET_VERSION)
 
     @classmethod

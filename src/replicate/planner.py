@@ -40,6 +40,7 @@ from replicate.cost import (
 from replicate.cost import distance_cost as _distance
 from replicate.foot import FLAT, FootShape
 from replicate.kinematics import kinematic_cost, leg_kinematics
+from replicate.kinematics.cost import MARGIN_SCALE
 from replicate.kinematics.model import MIRROR, check_leg
 from replicate.maps import check_elevation, grid
 from replicate.rebalance import ClassTable
@@ -147,22 +148,29 @@ class OraclePlanner(_Planner):
         alpha_e: float = 1.0,
         resolution: float = 0.02,
         alpha_d: float = ALPHA_D,
+        margin_scale: float = MARGIN_SCALE,
     ) -> None:
         self.normalisers = normalisers or CostNormalisers()
         self.cost_range = cost_range
         self.alpha_k, self.alpha_e = alpha_k, alpha_e
         self.resolution, self.alpha_d = resolution, alpha_d
+        self.margin_scale = margin_scale
 
     @classmethod
     def from_checkpoint(cls, path: str | Path) -> OraclePlanner:
-        """The oracle on the scale of a trained network (its dataset's calibration)."""
+        """The oracle on the scale of a trained network: its dataset's calibration and eq. 9's
+        weights and margin function, so that it is exactly what the network learnt."""
         from replicate.train import load_checkpoint
 
         ckpt = load_checkpoint(path)
-        return cls(CostNormalisers(**ckpt["normalisers"]), tuple(ckpt["cost_range"]))
+        return cls(
+            CostNormalisers(**ckpt["normalisers"]),
+            tuple(ckpt["cost_range"]),
+            **ckpt["cost_weights"],
+        )
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
-        j_k = kinematic_cost(elevation, "LF", self.resolution)
+        j_k = kinematic_cost(elevation, "LF", self.resolution, self.margin_scale)
         fit = fit_terrain(elevation, FLAT, self.resolution)
         j_e = cost_from_fit(fit, foot, CostWeights(), self.normalisers)
         joint = self.alpha_k * j_k + self.alpha_e * j_e

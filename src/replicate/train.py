@@ -49,7 +49,7 @@ from replicate.rebalance import ClassTable
 from replicate.shards import Dataset
 from replicate.storage import atomic_write, atomic_write_bytes, package_versions, read_json
 
-CHECKPOINT_FORMAT = "replicate.FootholdNet/1"
+CHECKPOINT_FORMAT = "replicate.FootholdNet/2"  # 2: cost_weights (eq. 9 weights, margin)
 HISTORY_FIELDS = ("epoch", "train_loss", "val_loss", "val_accuracy", "lr", "seconds")
 
 
@@ -313,6 +313,9 @@ def train(
         "class_weights": classes["weights"],
         "normalisers": data.metadata["normalisers"],
         "cost_range": data.metadata["cost_range"],
+        "cost_weights": {
+            key: data.metadata["config"][key] for key in ("alpha_k", "alpha_e", "margin_scale")
+        },
         "versions": package_versions(),
         **identity,
     }

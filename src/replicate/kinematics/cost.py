@@ -10,8 +10,12 @@ shank. Then
 
 The paper's eq. 3 writes J_K = K_M inside the workspace, but a margin is a reward: a foothold far
 from the workspace border must be cheaper. We use a decreasing, bounded function: 1 at the border,
-exp(-1) = 0.37 at ``margin_scale`` = 5 cm inside, 0.14 at 10 cm (the standing foot has about
-11 cm). Bounded in [0, 1], it composes with J_e in eq. 9 without dominating it.
+exp(-1) = 0.37 at ``margin_scale`` = 2 cm inside, 0.08 at 5 cm, 0.007 at 10 cm (the standing foot
+has about 11 cm). The paper's stated purpose of the term is to avoid non-feasible footholds, so it
+acts only near the border, with a decay length twice the margin field's 1 cm voxels. A longer
+decay turns it into a pull towards the workspace centre: with 5 cm (our first choice) it outweighs
+the distance term at every step down, and the planners stopped at the first 2-4 cm step of the
+platform in 13 to 15 of 15 walks (environment.md, deviation 8).
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from replicate.kinematics.model import check_leg, leg_kinematics
 from replicate.kinematics.workspace import workspace_grid
 from replicate.maps import check_elevation, grid
 
-MARGIN_SCALE = 0.05  # [m] length over which the kinematic cost decays
+MARGIN_SCALE = 0.02  # [m] length over which the kinematic cost decays
 
 
 @dataclass(frozen=True)
