@@ -172,6 +172,32 @@ def test_crawl_order_and_swing_spline():
         assert gait.swing_point(start, end, apex, phase)[2] > apex - 0.1 * (apex - start[2])
 
 
+def test_reference_nominals_are_a_step_apart_and_stay_within_a_step_of_the_robot():
+    d, step, offset = np.array([1.0, 0.0]), 0.16, np.array([0.36, 0.25])
+    # A robot keeping up: the reference and the robot's own nominal agree.
+    base = np.array([1.0, 0.0])
+    own = gait.nominal_foothold(base, offset, d, step)
+    np.testing.assert_allclose(own, [1.48, 0.25])
+    np.testing.assert_allclose(
+        gait.reference_nominal(own - np.array([step, 0.0]), base, offset, d, step), own
+    )
+    # After the base's quarter-step shift the same foothold is half a step ahead.
+    shifted = gait.nominal_foothold(
+        base + np.array([step / 4, 0.0]), offset, d, step, after_shift=True
+    )
+    np.testing.assert_allclose(shifted, own)
+    # A robot that fell behind (its previous nominal is ahead of it) is asked one step further,
+    # never more; one that ran ahead is never sent back by more than a step.
+    ahead = gait.reference_nominal(own + np.array([0.3, 0.0]), base, offset, d, step)
+    np.testing.assert_allclose(ahead, own + np.array([step, 0.0]))
+    behind = gait.reference_nominal(own - np.array([0.5, 0.0]), base, offset, d, step)
+    np.testing.assert_allclose(behind, own - np.array([step, 0.0]))
+    # Across the direction the robot's own nominal holds.
+    np.testing.assert_allclose(
+        gait.reference_nominal(own + np.array([-step, 0.1]), base, offset, d, step), own
+    )
+
+
 def test_smoothing_over_distance_and_intervals():
     d = np.linspace(0, 1, 201)
     v = np.where(np.arange(201) % 2 == 0, 0.1, -0.1)  # a back-and-forth the average removes

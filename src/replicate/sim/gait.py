@@ -120,16 +120,41 @@ def nominal_footholds(
 
 
 def nominal_foothold(
-    base_xy: np.ndarray, offset: np.ndarray, direction: np.ndarray, step_length: float
+    base_xy: np.ndarray,
+    offset: np.ndarray,
+    direction: np.ndarray,
+    step_length: float,
+    after_shift: bool = False,
 ) -> np.ndarray:
-    """The swing leg's nominal foothold from where the base stands before its step: the leg's
-    standing offset from the base, ahead by the base's shift in this step (a quarter step in a
-    crawl) and half a step (the foot moves from half a step behind its neutral point to half a
-    step ahead). In a steady crawl consecutive nominals of a leg are one step length apart, and
-    they follow the robot rather than a clock, so a lagging robot is not asked to over-reach."""
+    """The swing leg's nominal foothold: the leg's standing offset from the base, ahead by half a
+    step (the foot moves from half a step behind its neutral point to half a step ahead) and, from
+    where the base stands before its step, by the base's shift in this step (a quarter step in a
+    crawl). In a steady crawl consecutive nominals of a leg are one step length apart, and they
+    follow the robot rather than a clock, so a lagging robot is not asked to over-reach."""
     d = np.asarray(direction, dtype=float)[:2]
     d = d / np.linalg.norm(d)
-    return np.asarray(base_xy)[:2] + np.asarray(offset)[:2] + 0.75 * step_length * d
+    ahead = 0.5 if after_shift else 0.75
+    return np.asarray(base_xy)[:2] + np.asarray(offset)[:2] + ahead * step_length * d
+
+
+def reference_nominal(
+    previous_xy: np.ndarray,
+    base_xy: np.ndarray,
+    offset: np.ndarray,
+    direction: np.ndarray,
+    step_length: float,
+    after_shift: bool = False,
+) -> np.ndarray:
+    """The swing leg's nominal foothold on the reference: one step length beyond its previous
+    nominal along ``direction`` (the footsteps of a constant reference twist), kept within one
+    step length of the robot's own :func:`nominal_foothold` along ``direction`` (across it, the
+    robot's). A robot that falls behind its reference is asked to reach further, up to a step,
+    rather than to re-plan from where it stalled (which would hold it before a step edge)."""
+    d = np.asarray(direction, dtype=float)[:2]
+    d = d / np.linalg.norm(d)
+    neutral = nominal_foothold(base_xy, offset, d, step_length, after_shift)
+    lead = float((np.asarray(previous_xy)[:2] + step_length * d - neutral) @ d)
+    return neutral + np.clip(lead, -step_length, step_length) * d
 
 
 def first_step_lengths(

@@ -43,7 +43,7 @@ from replicate.sim.world import Heightfield, as_heightfield, load_terrain
 
 PLANNERS = ("cnn", "oracle", "baseline")
 #: Bump when the controller's behaviour changes: stored platform runs are keyed by it.
-SIMULATION_VERSION = 2
+SIMULATION_VERSION = 3
 TIME_STEP = 1e-3  # [s]
 CONTROL_EVERY = 4  # physics steps per control update (250 Hz)
 SOLVER_ITERATIONS = 10
@@ -306,6 +306,7 @@ class _Walker:
         offsets = {leg: self.targets[k, :2] - self.base_pos[:2] for k, leg in enumerate(LEGS)}
         direction = np.array([1.0, 0.0])
         start_feet = {leg: self.targets[k].copy() for k, leg in enumerate(LEGS)}
+        self.nominals = {leg: start_feet[leg][:2].copy() for leg in LEGS}
         first = gait.nominal_footholds(start_feet, direction, cfg.step_length, 1)
         lengths = gait.first_step_lengths(start_feet, first)
         n_max = math.ceil(cfg.distance / cfg.step_length * 4) + 8
@@ -315,10 +316,7 @@ class _Walker:
         for step, leg in enumerate(sequence):
             if self.stop:
                 break
-            nominal_xy = gait.nominal_foothold(
-                self.base_pos[:2], offsets[leg], direction, cfg.step_length
-            )
-            if not self._step(step, leg, nominal_xy, shift_time):
+            if not self._step(step, leg, offsets[leg], direction, shift_time):
                 break
             progress.append(float(self.state.position[0] - self.origin_x))
             if progress[-1] >= cfg.distance:
@@ -337,7 +335,9 @@ class _Walker:
             self.stop = self.stop or "out of steps"
         return self._result(time.perf_counter() - wall)
 
-    def _step(self, step: int, leg: str, nominal_xy: np.ndarray, shift_time: float) -> bool:
+    def _step(
+        self, step: int, leg: str, offset: np.ndarray, direction: np.ndarray, shift_time: float
+    ) -> bool:
         cfg, k = self.config, LEGS.index(leg)
         # Re-anchor on the measured state: targets where the feet are, the plan from where the
         # base is (heading and level kept), so that small slips never leave the legs fighting
@@ -347,6 +347,11 @@ class _Walker:
         self.base_pos = self.state.position.copy()
         start_rpy = _unwrap_rpy(self.state.rpy, self.heading)
         self.base_rotation = _rotation(start_rpy)
+        # The nominal foothold the shift aims the support at, from where the base is now.
+        previous = self.nominals[leg]
+        nominal_xy = gait.reference_nominal(
+            previous, self.base_pos[:2], offset, direction, cfg.step_length
+        )
         level = np.array([0.0, 0.0, self.heading])  # the shift levels the base and turns it back
         # Shift the base over the stance triangle, towards the stance the nominal step makes.
         stance = [j for j in range(4) if j != k]
@@ -369,6 +374,13 @@ class _Walker:
             return False
         self.base_pos = goal
         self.base_rotation = _rotation(level)
+        # The nominal again from where the shift really left the base: the support triangle can
+        # hold the base back (stance feet placed short), and a nominal from before the shift
+        # would then lie that much further ahead of the hip, out of reach.
+        nominal_xy = gait.reference_nominal(
+            previous, self.state.position[:2], offset, direction, cfg.step_length, True
+        )
+        self.nominals[leg] = nominal_xy
         # Map around the robot, then plan on the swing leg's hip-centred patch (the hip where
         # the base now stands, as the foot will land).
         self.map.update((self.state.position[0], self.state.position[1]), (0.75, 0.7))
