@@ -8,6 +8,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
+from replicate import pipeline
 from replicate.pipeline import (
     NotebookFailed,
     discover_notebooks,
@@ -116,3 +117,21 @@ def test_rerun_skips_complete_notebooks_and_never_reuses_changed_ones(project):
     assert not any("up to date" in line for line in logs)
     keys = json.loads((project / "data" / "smoke" / "pipeline_keys.json").read_text())
     assert set(keys) == {"01_first", "03_last"}
+
+
+def test_a_change_to_the_package_reruns_the_notebooks(project, tmp_path, monkeypatch):
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "a.py").write_text("x = 1\n")
+    (package / "sub" / "b.py").write_text("y = 2\n")
+    before = pipeline.package_digest(package)
+    assert pipeline.package_digest(package) == before
+    (package / "sub" / "b.py").write_text("y = 3\n")
+    assert pipeline.package_digest(package) != before
+    # The real package is in every notebook's key.
+    logs: list[str] = []
+    run_pipeline("smoke", only=["01"], root=project, progress=False, log=logs.append)
+    monkeypatch.setattr(pipeline, "PACKAGE_DIR", package)
+    logs.clear()
+    run_pipeline("smoke", only=["01"], root=project, progress=False, log=logs.append)
+    assert not any("up to date" in line for line in logs)

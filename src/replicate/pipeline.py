@@ -32,6 +32,7 @@ from replicate.storage import atomic_write_json, read_json
 
 RESULTS_FILE = "results.json"
 KEYS_FILE = "pipeline_keys.json"  # per profile, in data/<profile>/
+PACKAGE_DIR = Path(__file__).resolve().parent  # the replicate package, part of every key
 
 
 class NotebookFailed(RuntimeError):
@@ -143,11 +144,22 @@ def merge_results(profile_name: str, root: Path, seconds: dict[str, float]) -> P
     return atomic_write_json(path, merged)
 
 
+def package_digest(package: Path) -> str:
+    """SHA-256 over every ``.py`` file of ``package`` (relative names and bytes, sorted)."""
+    digest = hashlib.sha256()
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
 def notebook_key(notebook: Notebook, profile_name: str) -> str:
-    """What a notebook's outputs depend on: the notebook itself and every profile parameter."""
+    """What a notebook's outputs depend on: the notebook itself, every profile parameter and the
+    ``replicate`` package's code (a change to a kernel reruns the notebooks)."""
     payload = (
         notebook.path.read_bytes()
         + json.dumps(as_dict(get_profile(profile_name)), sort_keys=True).encode()
+        + package_digest(PACKAGE_DIR).encode()
     )
     return hashlib.sha256(payload).hexdigest()[:16]
 
