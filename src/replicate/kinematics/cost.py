@@ -15,7 +15,7 @@ has about 11 cm). The paper's stated purpose of the term is to avoid non-feasibl
 acts only near the border, with a decay length twice the margin field's 1 cm voxels. A longer
 decay turns it into a pull towards the workspace centre: with 5 cm (our first choice) it outweighs
 the distance term at every step down, and the planners stopped at the first 2-4 cm step of the
-platform in 13 to 15 of 15 walks (environment.md, deviation 8).
+platform in 13 to 15 of 15 walks (environment.md, deviation 10).
 """
 
 from __future__ import annotations

@@ -386,6 +386,17 @@ def leg_kinematics(leg: str) -> LegKinematics:
 JOINT_MIRROR = {leg: (my, mx, mx) for leg, (mx, my) in MIRROR.items()}
 
 
+@functools.lru_cache(maxsize=1)
+def _leg_mirrors() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per leg (``LEGS`` order, shape ``(4, 1, 3)`` each): hip, position mirror, joint signs."""
+    hips = np.stack([leg_kinematics(leg).hip for leg in LEGS])[:, None]
+    mirror = np.array([[*MIRROR[leg], 1.0] for leg in LEGS])[:, None]
+    signs = np.array([JOINT_MIRROR[leg] for leg in LEGS], dtype=np.float64)[:, None]
+    for array in (hips, mirror, signs):
+        array.setflags(write=False)
+    return hips, mirror, signs
+
+
 def inverse_legs(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Inverse kinematics of all four legs in one vectorised call (LF's solver on mirrored
     positions), equal to each leg's :meth:`LegKinematics.inverse`.
@@ -408,9 +419,7 @@ def inverse_legs(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     single = p.ndim == 2
     points = p[:, None] if single else p
     reference = leg_kinematics("LF")
-    hips = np.stack([leg_kinematics(leg).hip for leg in LEGS])[:, None]  # (4, 1, 3)
-    mirror = np.array([[*MIRROR[leg], 1.0] for leg in LEGS])[:, None]  # (4, 1, 3)
-    signs = np.array([JOINT_MIRROR[leg] for leg in LEGS], dtype=np.float64)[:, None]
+    hips, mirror, signs = _leg_mirrors()
     mirrored = reference.hip + (points - hips) * mirror
     q, ok = reference.inverse(mirrored.reshape(-1, 3))
     q = q.reshape(points.shape) * signs

@@ -109,13 +109,18 @@ def swing_point(start: np.ndarray, end: np.ndarray, apex: float, phase: float) -
     return np.array([xy[0], xy[1], z])
 
 
+def _unit(direction: np.ndarray) -> np.ndarray:
+    """The horizontal unit vector of ``direction``."""
+    d = np.asarray(direction, dtype=float)[:2]
+    return d / np.linalg.norm(d)
+
+
 def nominal_footholds(
     start: dict[str, np.ndarray], direction: np.ndarray, step_length: float, index: int
 ) -> dict[str, np.ndarray]:
     """Each leg's nominal foothold ``(x, y)`` at its ``index``-th step from ``start`` (1 = the
     first step), one step length apart along ``direction``."""
-    d = np.asarray(direction, dtype=float)[:2]
-    d = d / np.linalg.norm(d)
+    d = _unit(direction)
     return {leg: np.asarray(start[leg])[:2] + index * step_length * d for leg in LEGS}
 
 
@@ -131,8 +136,7 @@ def nominal_foothold(
     where the base stands before its step, by the base's shift in this step (a quarter step in a
     crawl). In a steady crawl consecutive nominals of a leg are one step length apart, and they
     follow the robot rather than a clock, so a lagging robot is not asked to over-reach."""
-    d = np.asarray(direction, dtype=float)[:2]
-    d = d / np.linalg.norm(d)
+    d = _unit(direction)
     ahead = 0.5 if after_shift else 0.75
     return np.asarray(base_xy)[:2] + np.asarray(offset)[:2] + ahead * step_length * d
 
@@ -150,8 +154,7 @@ def reference_nominal(
     step length of the robot's own :func:`nominal_foothold` along ``direction`` (across it, the
     robot's). A robot that falls behind its reference is asked to reach further, up to a step,
     rather than to re-plan from where it stalled (which would hold it before a step edge)."""
-    d = np.asarray(direction, dtype=float)[:2]
-    d = d / np.linalg.norm(d)
+    d = _unit(direction)
     neutral = nominal_foothold(base_xy, offset, d, step_length, after_shift)
     lead = float((np.asarray(previous_xy)[:2] + step_length * d - neutral) @ d)
     return neutral + np.clip(lead, -step_length, step_length) * d
