@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import os
+from replicate.environ import set_one_thread  # imports no NumPy
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"
+set_one_thread()
 
 import statistics  # noqa: E402
 import time  # noqa: E402

@@ -2,8 +2,8 @@
 
 Prints the median time of ``terrain_cost`` for one map (1,600 candidates), the median of a
 per-cell ``numpy.linalg.lstsq`` loop computing the same cost in the same run, their ratio, and
-the peak memory of one call. Target: <= 0.5 ms per map. For scale, the paper's CNN took 8.5 ms
-for 1,600 candidates and its baseline 0.5-2.5 ms per candidate.
+the peak memory of one call. Target: <= 0.5 ms per map. For scale, the paper's CNN and baseline
+latencies (``replicate.paper.LATENCY_MS``, Sec. VII-C).
 
     python benchmarks/bench_cost.py [--repeats 300]
 """
@@ -22,6 +22,7 @@ import numpy as np
 
 from replicate.cost import terrain_cost
 from replicate.foot import BALL
+from replicate.paper import LATENCY_MS
 from replicate.terrain import example_patch
 
 TARGET_MS = 0.5
@@ -75,7 +76,11 @@ def main() -> None:
     print(f"terrain_cost, 600 x 600 world map:           median {world_s * 1e3:.1f} ms")
     verdict = "met" if ours * 1e3 <= TARGET_MS else "NOT met"
     print(f"target <= {TARGET_MS} ms per map: {verdict}")
-    print("paper, for scale: CNN 8.5 ms per 1,600 candidates; baseline 0.5-2.5 ms per candidate")
+    low, high = LATENCY_MS["baseline_per_candidate"]
+    print(
+        f"paper, for scale: CNN {LATENCY_MS['cnn_per_map']} ms per 1,600 candidates; "
+        f"baseline {low}-{high} ms per candidate"
+    )
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import argparse
 import statistics
 
 from replicate.dataset import DatasetConfig, measure_throughput
+from replicate.paper import DATASET
 
 TARGET = 290.0
 
@@ -25,7 +26,7 @@ def main() -> None:
     config = DatasetConfig.from_profile("default")
     one = statistics.median(measure_throughput(config, 1, 2) for _ in range(args.repeats))
     two = statistics.median(measure_throughput(config, 2, 4) for _ in range(args.repeats))
-    paper_rows = 13 * 20_000 + 12 * 2_000
+    paper_rows = DATASET["feet"] * DATASET["maps_per_foot"] + 12 * 2_000  # + our unseen feet
     print(f"1 worker (reference):  median {one:,.0f} labelled maps/s")
     print(f"2 workers:             median {two:,.0f} labelled maps/s (ratio {two / one:.2f}x)")
     print(

@@ -3,8 +3,10 @@
 Prints the median batch-1 latency of the eager model and of the frozen TorchScript model
 (``replicate.model.optimise_for_inference``: BatchNorm folded into the convolutions), both under
 ``torch.inference_mode``, at 1 and 2 threads; the throughput at batch 64; and the largest output
-difference between the two (must be <= 1e-4). Target: <= 8.5 ms at batch 1, the paper's onboard
-figure for 1,600 candidates.
+difference between the two (must be <= 1e-4). The target is judged on one fixed configuration,
+the one the CNN planner runs: the frozen model at 2 threads (not the best of all four). Target:
+the paper's onboard latency for one map of 1,600 candidates at batch 1
+(``replicate.paper.LATENCY_MS``, Sec. VII-C).
 
     python benchmarks/bench_inference.py [--repeats 50]
 """
@@ -19,8 +21,9 @@ import warnings
 import torch
 
 from replicate.model import FootholdNet, optimise_for_inference
+from replicate.paper import LATENCY_MS
 
-TARGET_MS = 8.5
+TARGET_MS = LATENCY_MS["cnn_per_map"]  # Sec. VII-C, onboard
 
 
 def median_ms(net, x, f, repeats: int) -> float:
@@ -50,13 +53,14 @@ def main() -> None:
             float((fast(x, f) - eager(x, f)).abs().max()),
             float((fast(xb, fb) - eager(xb, fb)).abs().max()),
         )
-    best = float("inf")
+    planner_config = None
     for threads in (1, 2):
         torch.set_num_threads(threads)
         e1, f1 = median_ms(eager, x, f, args.repeats), median_ms(fast, x, f, args.repeats)
         e64 = median_ms(eager, xb, fb, max(3, args.repeats // 10))
         f64 = median_ms(fast, xb, fb, max(3, args.repeats // 10))
-        best = min(best, f1, e1)
+        if threads == 2:
+            planner_config = f1
         print(
             f"{threads} thread(s): batch 1 eager {e1:.2f} ms, frozen {f1:.2f} ms "
             f"(ratio {e1 / f1:.2f}x); batch 64 eager {64e3 / e64:.0f} maps/s, "
@@ -64,8 +68,9 @@ def main() -> None:
         )
     print(f"largest |frozen - eager| output difference: {diff:.2e} (<= 1e-4 required)")
     print(
-        f"best batch-1 latency {best:.2f} ms; target <= {TARGET_MS} ms: "
-        f"{'met' if best <= TARGET_MS else 'NOT met'} (paper: 8.5 ms onboard)"
+        f"planner configuration (frozen, 2 threads), batch 1: {planner_config:.2f} ms; target <= "
+        f"{TARGET_MS} ms: {'met' if planner_config <= TARGET_MS else 'NOT met'} "
+        f"(paper: {TARGET_MS} ms onboard)"
     )
 
 

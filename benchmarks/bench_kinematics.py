@@ -3,7 +3,8 @@
 Prints, with a reference measured in the same run:
 
 - ``kinematic_cost`` of one 40 x 40 map (the example patch at standing height, and flat ground),
-  against a per-cell loop over the same kernels; target <= 2 ms per map;
+  against a per-cell loop of Pinocchio's damped least-squares IK (the IK part of J_K only, so
+  a lower bound of a per-cell J_K), whose reachability is checked against ours; target <= 2 ms;
 - ``LegKinematics.inverse`` of 100,000 points, against Pinocchio's iterative (damped
   least-squares) IK per point on a subset;
 - the workspace grid's build time (first use, then cached under ``data/cache/``).
@@ -25,6 +26,7 @@ import pinocchio as pin
 from replicate.kinematics import kinematic_cost, leg_kinematics
 from replicate.kinematics.model import robot_model
 from replicate.kinematics.workspace import build_workspace, workspace_grid
+from replicate.maps import grid
 from replicate.terrain import example_patch
 
 TARGET_MS = 2.0
@@ -32,18 +34,13 @@ STANDING_HIP_HEIGHT = 0.54  # [m]
 
 
 def per_cell_loop(elevation: np.ndarray) -> np.ndarray:
-    """Reference: only the IK part of J_K, one cell at a time (a lower bound of a naive loop)."""
-    out = np.empty(elevation.shape)
-    sx, sy = elevation.shape
+    """Reference: the IK part of J_K one cell at a time with a per-point iterative solver
+    (Pinocchio, damped least squares); returns each cell's reached position error [m]."""
     kin = leg_kinematics("LF")
-    x = (np.arange(sx) - (sx - 1) / 2) * 0.02
-    y = (np.arange(sy) - (sy - 1) / 2) * 0.02
-    for i in range(sx):
-        for j in range(sy):
-            p = kin.hip + np.array([[x[i], y[j], elevation[i, j] + kin.contact_offset]])
-            q, ok = kin.inverse(p)
-            out[i, j] = q[0, 0] if ok[0] else np.inf
-    return out
+    x, y = grid(elevation.shape, 0.02)
+    targets = kin.hip + np.stack([x, y, elevation + kin.contact_offset], axis=-1).reshape(-1, 3)
+    q = pinocchio_ik(targets)
+    return np.linalg.norm(kin.forward(q) - targets, axis=1).reshape(elevation.shape)
 
 
 def pinocchio_ik(points: np.ndarray, iterations: int = 100) -> np.ndarray:
@@ -83,7 +80,15 @@ def main() -> None:
     kinematic_cost(patch)  # warm caches
     ours_patch = median_seconds(lambda: kinematic_cost(patch), args.repeats)
     ours_flat = median_seconds(lambda: kinematic_cost(flat), args.repeats)
-    loop = median_seconds(lambda: per_cell_loop(patch), 3)
+    loop = median_seconds(lambda: per_cell_loop(patch), 1)
+    # Same answer: where Pinocchio reaches a cell within joint limits, ours says reachable.
+    error = per_cell_loop(patch)
+    ours_reach = leg_kinematics("LF").inverse(
+        leg_kinematics("LF").hip
+        + np.stack([*grid(patch.shape, 0.02), patch + leg_kinematics("LF").contact_offset], -1)
+        .reshape(-1, 3)
+    )[1].reshape(patch.shape)
+    agree = float(((error < 1e-6) == ours_reach).mean())
 
     kin = leg_kinematics("LF")
     rng = np.random.default_rng(1)
@@ -99,7 +104,11 @@ def main() -> None:
     print(f"workspace grid build (1 cm voxels):          {build_s:.2f} s")
     print(f"kinematic_cost, example patch 40 x 40:       median {ours_patch * 1e3:.3f} ms")
     print(f"kinematic_cost, flat ground 40 x 40:         median {ours_flat * 1e3:.3f} ms")
-    print(f"per-cell loop (IK only, same patch):         median {loop * 1e3:.1f} ms")
+    print(f"per-cell Pinocchio IK loop (same patch):     {loop * 1e3:.1f} ms")
+    print(
+        f"reachable cells, ours vs Pinocchio (error < 1 um): {agree:.1%} agree "
+        "(Pinocchio ignores joint limits, so ours may be stricter)"
+    )
     print(f"ratio (loop / kinematic_cost):               {loop / ours_patch:.0f}x")
     print(
         f"target <= {TARGET_MS} ms per map: {'met' if ours_patch * 1e3 <= TARGET_MS else 'NOT met'}"

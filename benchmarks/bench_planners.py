@@ -4,8 +4,9 @@ Prints the median latency of the CNN planner (frozen network), the oracle (exact
 point-contact baseline on the example patch, with references measured in the same run: the CNN
 planner on the eager network, and the baseline's score computed one candidate at a time
 (smoothing, PCA normal, score per cell, as a per-candidate planner does) over the cells of its
-search disc. Targets: CNN <= 8.5 ms, oracle <= 2 ms, baseline <= 2 ms. The CNN planner uses
-``data/<profile>/model/best.pt`` when it exists, else an untrained network of the same shape.
+search disc. Targets: CNN <= the paper's onboard latency (``replicate.paper.LATENCY_MS``), oracle
+<= 2 ms, baseline <= 2 ms. The CNN planner uses ``data/<profile>/model/best.pt`` when it exists,
+else an untrained network of the same shape.
 
     python benchmarks/bench_planners.py [--profile default] [--repeats 50]
 """
@@ -23,19 +24,22 @@ import torch
 
 from replicate.evaluate import nominal_cell
 from replicate.foot import SOFT
+from replicate.maps import grid
 from replicate.model import FootholdNet, optimise_for_inference
+from replicate.paper import LATENCY_MS
 from replicate.paths import data_dir
 from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
 from replicate.rebalance import merge_levels
 from replicate.terrain import example_patch
 
-TARGETS_MS = {"cnn": 8.5, "oracle": 2.0, "baseline": 2.0}
+#: CNN: the paper's onboard latency (Sec. VII-C); oracle and baseline: our own targets.
+TARGETS_MS = {"cnn": LATENCY_MS["cnn_per_map"], "oracle": 2.0, "baseline": 2.0}
 
 
 def per_candidate_scores(elevation: np.ndarray, cells: np.ndarray, res: float = 0.02) -> np.ndarray:
     """Reference: the baseline's score computed separately for each candidate cell."""
-    x = (np.arange(elevation.shape[0]) - (elevation.shape[0] - 1) / 2) * res
-    y = (np.arange(elevation.shape[1]) - (elevation.shape[1] - 1) / 2) * res
+    x, y = grid(elevation.shape, res)
+    x, y = x[:, 0], y[0]
     out = np.empty(len(cells))
     for k, (i, j) in enumerate(cells):
         near = [
@@ -98,12 +102,22 @@ def main() -> None:
     i, j = np.indices(patch.shape)
     cells = np.argwhere(np.hypot(i - nominal[0], j - nominal[1]) * 0.02 <= 0.175)
     loop = median_seconds(lambda: per_candidate_scores(patch, cells), 3)
+    # Same answer: the per-candidate scores equal the vectorised map's where every neighbour
+    # lies inside the map (the vectorised kernel treats cells beyond the border as missing).
+    interior = np.all((cells >= 3) & (cells < np.array(patch.shape) - 3), axis=1)
+    vectorised = BaselinePlanner().traversability(patch)["score"][tuple(cells[interior].T)]
+    gap = float(np.abs(per_candidate_scores(patch, cells[interior]) - vectorised).max())
     print(
         f"{'baseline per candidate':>24}: {loop / len(cells) * 1e3:.3f} ms per candidate "
         f"({len(cells)} candidates of the search disc, {loop / timings['baseline']:.1f}x the "
         "vectorised whole map)"
     )
-    print("paper: CNN 8.5 ms per map onboard; baseline 0.5-2.5 ms per candidate")
+    print(f"{'':>24}  largest |per-candidate - vectorised| score: {gap:.1e} (interior cells)")
+    low, high = LATENCY_MS["baseline_per_candidate"]
+    print(
+        f"paper: CNN {LATENCY_MS['cnn_per_map']} ms per map onboard; "
+        f"baseline {low}-{high} ms per candidate"
+    )
 
 
 if __name__ == "__main__":

@@ -19,25 +19,13 @@ def rng() -> np.random.Generator:
 def small_dataset(tmp_path_factory) -> Path:
     """A tiny synthesized dataset (9 + 3 patches) with its class table, shared by the tests."""
     from replicate.dataset import DatasetConfig, synthesize
-    from replicate.rebalance import class_weights, merge_levels
-    from replicate.shards import Dataset
-    from replicate.storage import atomic_write_json
+    from replicate.rebalance import rebalance_dataset
 
     config = DatasetConfig.from_profile(
-        "smoke", patches=9, unseen_patches=3, shard_patches=3, calibration_patches=6
+        "smoke", dataset_patches=9, unseen_patches=3, shard_patches=3, calibration_patches=6
     )
     out = synthesize(config, tmp_path_factory.mktemp("ds") / "small", workers=1, progress=False)
-    data = Dataset(out)
-    levels = data.label_histogram("train")
-    table = merge_levels(levels, 9, tuple(data.metadata["cost_range"]))
-    atomic_write_json(
-        out / "classes.json",
-        {
-            **table.as_dict(),
-            "weights": class_weights(table.class_counts(levels)).tolist(),
-            "dataset_config_key": data.metadata["config_key"],
-        },
-    )
+    rebalance_dataset(out, n_classes=9)
     return out
 
 
@@ -48,13 +36,12 @@ def training_batch(dataset_dir: Path, rows: int):
     """
     import torch
 
-    from replicate.rebalance import ClassTable
+    from replicate.rebalance import read_classes
     from replicate.shards import Dataset
-    from replicate.storage import read_json
     from replicate.train import Batches
 
-    classes = read_json(dataset_dir / "classes.json")
-    table = ClassTable.from_dict(classes)
-    batches = Batches(Dataset(dataset_dir), "train", table)
+    data = Dataset(dataset_dir)
+    table, weights = read_classes(dataset_dir, data.metadata["config_key"])
+    batches = Batches(data, "train", table)
     x, f, y = batches.batch(batches.rows[:rows], torch.device("cpu"))
-    return x, f, y, torch.tensor(classes["weights"], dtype=torch.float32), table
+    return x, f, y, torch.tensor(weights, dtype=torch.float32), table

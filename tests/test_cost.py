@@ -13,9 +13,11 @@ from replicate.cost import (
     CostNormalisers,
     CostWeights,
     NoFeasibleFoothold,
+    argmin_cell,
     cost_from_fit,
     distance_cost,
     fit_terrain,
+    foothold_total,
     select_foothold,
     smooth_cost,
     terrain_cost,
@@ -262,3 +264,21 @@ def test_select_foothold_is_eq1_argmin():
     for nominal in [(10, 0), (-1, 3), (1,), (1.5, 2)]:
         with pytest.raises(ValueError, match="nominal"):
             select_foothold(np.ones((10, 10)), nominal)
+
+
+def test_foothold_total_is_the_smoothed_cost_plus_the_distance_term(rng):
+    cost = rng.uniform(0, 10, size=(12, 12))
+    cost[3, 4] = np.inf
+    total = foothold_total(cost, (6, 6), 35.0, RES, 5)
+    np.testing.assert_array_equal(
+        total, smooth_cost(cost, 5) + distance_cost((12, 12), (6, 6), 35.0, RES)
+    )
+    assert argmin_cell(total) == np.unravel_index(np.argmin(total), total.shape)
+    assert argmin_cell(np.full((3, 3), np.inf)) is None
+    # smoothing 1: the cost as given (NaN = infeasible), as select_foothold's default.
+    cost[0, 0] = np.nan
+    unsmoothed = foothold_total(cost, (6, 6), 0.0, RES, 1)
+    assert np.isinf(unsmoothed[0, 0]) and unsmoothed[1, 1] == cost[1, 1]
+    assert select_foothold(cost, (6, 6), 35.0, RES, smoothing=5) == argmin_cell(total)
+    with pytest.raises(ValueError, match="alpha_d"):
+        foothold_total(cost, (6, 6), float("nan"))

@@ -10,15 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replicate.dataset import (
-    DatasetConfig,
-    calibrate,
-    joint_costs,
-    make_world,
-    quantise,
-    synthesize,
-)
+from replicate.dataset import DatasetConfig, calibrate, make_world, synthesize
 from replicate.foot import training_feet, unseen_feet
+from replicate.labels import LabelSpec, quantise
 from replicate.shards import SPLITS, CorruptShard, Dataset
 from replicate.terrain import TILE_KINDS, WORLD_MAX_HEIGHT, WORLD_MIN_HEIGHT, world_map
 
@@ -30,7 +24,7 @@ def built(small_dataset) -> Path:
 
 # The config of conftest's small_dataset: 9 training patches in 3 shards, 3 unseen patches in 1.
 SMALL = DatasetConfig.from_profile(
-    "smoke", patches=9, unseen_patches=3, shard_patches=3, calibration_patches=6
+    "smoke", dataset_patches=9, unseen_patches=3, shard_patches=3, calibration_patches=6
 )
 
 
@@ -46,10 +40,13 @@ def test_same_bytes_with_one_and_two_workers(built, tmp_path):
 
 def test_metadata_records_config_seeds_versions_calibration_and_counts(built):
     meta = json.loads((built / "metadata.json").read_text())
-    assert meta["config"]["patches"] == 9 and meta["config_key"] == SMALL.key
+    assert meta["config"]["dataset_patches"] == 9 and meta["config_key"] == SMALL.key
     assert meta["versions"]["numpy"] and meta["seeds"]["world"] == [SMALL.seed, 0]
-    assert set(meta["normalisers"]) == {"cx1", "cx2", "cy1", "cy2"}
-    assert meta["cost_range"][0] == 0 and meta["cost_range"][1] > 0
+    spec = meta["label_spec"]
+    assert set(spec["normalisers"]) == {"cx1", "cx2", "cy1", "cy2"}
+    assert spec["cost_range"][0] == 0 and spec["cost_range"][1] > 0
+    assert (spec["alpha_k"], spec["alpha_e"]) == (SMALL.alpha_k, SMALL.alpha_e)
+    assert spec["margin_scale"] == SMALL.margin_scale
     assert meta["counts"]["rows"]["unseen"] == 3 * len(unseen_feet())
     total = sum(meta["counts"]["rows"][s] for s in SPLITS[:3])
     assert total == 9 * len(training_feet())
@@ -84,17 +81,14 @@ def test_splits_are_by_patch_and_the_same_for_every_foot(built):
 
 def test_labels_equal_the_analytic_cost_of_their_own_input(built):
     data = Dataset(built)
-    meta = data.metadata
-    from replicate.cost import CostNormalisers
-    from replicate.dataset import Calibration
-
-    calibration = Calibration(CostNormalisers(**meta["normalisers"]), tuple(meta["cost_range"]))
+    spec = LabelSpec.from_dict(data.metadata["label_spec"])
+    assert spec == data.label_spec
     feet = {(round(f.cp, 6), round(f.cr, 6)): f for f in training_feet() + unseen_feet()}
     for row in (0, 5, 20, len(data) - 1):
         x, foot, label = data[row]
         key = tuple(np.round(foot.astype(float), 6))
-        (cost,) = joint_costs(x.astype(np.float32), [feet[key]], calibration, SMALL)
-        np.testing.assert_array_equal(label, quantise(cost, calibration.cost_range))
+        (cost,) = spec.joint_costs(x.astype(np.float32), [feet[key]], SMALL.leg, SMALL.resolution)
+        np.testing.assert_array_equal(label, quantise(cost, spec.cost_range))
     assert 0.2 < data.infeasible_fraction() < 0.95
 
 

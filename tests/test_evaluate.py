@@ -9,15 +9,17 @@ from conftest import ROOT
 from replicate.evaluate import (
     confusion_matrix,
     foothold_regret,
-    label_levels,
     metrics_from_confusion,
     nominal_cell,
     rmse_per_map,
 )
+from replicate.labels import level_costs
+from replicate.paper import RELEASED_MODEL
+from replicate.paths import reference_file
 from replicate.planner import expected_levels
 from replicate.rebalance import merge_levels
 
-REFERENCE = ROOT.parent / "shared" / "reference"
+CONFUSION = "released_model_test_confusion_matrix.csv"  # in reference/, committed
 
 
 def test_eq13_on_a_hand_computed_example():
@@ -29,21 +31,18 @@ def test_eq13_on_a_hand_computed_example():
     assert m.rmse == pytest.approx(rmse_per_map(true, pred))  # equal-size maps: the same
     assert m.accuracy == pytest.approx(5 / 8)
     assert m.within_one == pytest.approx(6 / 8)
-    # IoU per class: 0: 1/1, 1: 4/(5+5-4)=2/3... computed from the matrix by hand:
-    cm = confusion_matrix(true, pred, 4)
-    tp = np.diag(cm)
-    union = cm.sum(0) + cm.sum(1) - tp
-    assert m.miou == pytest.approx(np.mean(tp[union > 0] / union[union > 0]))
+    # IoU per class, by hand. Cells (true -> pred): 0->0, 1->2, 2->2, 3->1, 1->1, 1->1, 1->1, 1->3.
+    # IoU = tp / (truth + predicted - tp). Class 0: 1 / (1 + 1 - 1) = 1. Class 1: truth 5,
+    # predicted 4, tp 3 -> 3/6. Class 2: truth 1, predicted 2, tp 1 -> 1/2. Class 3: 0 / 2.
+    assert m.miou == pytest.approx((1 + 1 / 2 + 1 / 2 + 0) / 4)
 
 
-@pytest.mark.skipif(not REFERENCE.is_dir(), reason="../shared/reference is not beside this clone")
 def test_metrics_reproduce_the_released_models_numbers():
-    cm = np.loadtxt(REFERENCE / "released_model_test_confusion_matrix.csv", delimiter=",")
+    cm = np.loadtxt(reference_file(CONFUSION, ROOT), delimiter=",")
     m = metrics_from_confusion(cm)
-    assert m.accuracy == pytest.approx(0.892, abs=5e-4)
-    assert m.rmse == pytest.approx(0.59, abs=5e-3)
-    assert m.within_one == pytest.approx(0.988, abs=5e-4)
-    assert m.miou == pytest.approx(0.746, abs=5e-4)
+    assert cm.shape == (21, 21) and cm.sum() == 84_000 * 40 * 40  # 84,000 test maps
+    for name, published in RELEASED_MODEL.items():
+        assert getattr(m, name) == pytest.approx(published, abs=5e-4), name
 
 
 def test_regret_is_zero_for_the_same_map_and_the_cost_gap_otherwise():
@@ -75,7 +74,7 @@ def test_expected_levels_and_label_levels():
     levels = expected_levels(probs, table)
     assert levels[0, 0, 0] == pytest.approx(table.representative_levels[0])
     assert np.isinf(levels[0, 0, 1])
-    np.testing.assert_array_equal(label_levels(np.array([0, 254, 255], np.uint8)), [0, 254, np.inf])
+    np.testing.assert_array_equal(level_costs(np.array([0, 254, 255], np.uint8)), [0, 254, np.inf])
 
 
 def test_nominal_cell_is_the_standing_foot():

@@ -17,9 +17,9 @@ from replicate.kinematics import (
     standing_pose,
     workspace_margin,
 )
-from replicate.kinematics.collision import _max_filters
+from replicate.kinematics.collision import max_filters
 from replicate.kinematics.model import JOINT_MIRROR, inverse_legs, robot_model
-from replicate.kinematics.workspace import build_workspace, workspace_grid
+from replicate.kinematics.workspace import workspace_grid
 
 #: SRDF "standing" pose per leg (HAA, HFE, KFE).
 STANDING = {
@@ -50,9 +50,10 @@ def test_model_facts_measured_from_the_urdf(leg):
     sx, sy = (1 if leg[1] == "F" else -1), (1 if leg[0] == "L" else -1)
     np.testing.assert_allclose(kin.hip, [sx * 0.2999, sy * 0.104, 0.0], atol=1e-12)
     # Offsets at zero joint angles, in the base frame.
-    np.testing.assert_allclose(kin._a, [sx * 0.0599, sy * 0.08381, 0.0], atol=1e-9)
-    np.testing.assert_allclose(kin._b, [0.0, sy * 0.1003, -0.285], atol=1e-9)
-    np.testing.assert_allclose(kin._c, [sx * 0.08795, sy * 0.01305, -0.33797], atol=1e-9)
+    a, b, c = kin.link_offsets
+    np.testing.assert_allclose(a, [sx * 0.0599, sy * 0.08381, 0.0], atol=1e-9)
+    np.testing.assert_allclose(b, [0.0, sy * 0.1003, -0.285], atol=1e-9)
+    np.testing.assert_allclose(c, [sx * 0.08795, sy * 0.01305, -0.33797], atol=1e-9)
     _centre, radius = kin.foot_sphere_in_kfe()
     assert radius == 0.03
     assert kin.contact_offset == pytest.approx(0.0075, abs=1e-12)
@@ -201,18 +202,45 @@ def test_margin_is_a_signed_distance_to_the_workspace_border():
     assert lipschitz.max() < 1.3
 
 
-def test_workspace_cache_is_keyed_written_atomically_and_rebuilt_if_corrupt(tmp_path):
-    grid = workspace_grid(cache=tmp_path)
-    files = list(tmp_path.glob("workspace_LF_*.npz"))
-    assert len(files) == 1 and not list(tmp_path.glob(".*tmp"))
-    reference = build_workspace()
-    np.testing.assert_array_equal(grid.sdf, reference.sdf)
-    files[0].write_bytes(b"not a numpy file")
+def test_workspace_cache_is_keyed_written_atomically_and_rebuilt_if_corrupt(tmp_path, monkeypatch):
+    import warnings
+
+    monkeypatch.setenv("REPLICATE_ROOT", str(tmp_path))  # data/cache/ under tmp_path
     workspace_grid.cache_clear()
-    with pytest.warns(UserWarning, match="corrupt workspace cache"):
-        rebuilt = workspace_grid(cache=tmp_path)
-    np.testing.assert_array_equal(rebuilt.sdf, reference.sdf)
-    workspace_grid.cache_clear()
+    try:
+        grid = workspace_grid()
+        files = list((tmp_path / "data" / "cache").glob("workspace_LF_*.npz"))
+        assert len(files) == 1 and not list(files[0].parent.glob(".*tmp"))
+        path, good = files[0], files[0].read_bytes()
+        workspace_grid.cache_clear()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a valid cache is read back without a warning
+            np.testing.assert_array_equal(workspace_grid().sdf, grid.sdf)
+        p = leg_kinematics("LF").forward(np.array([standing_pose("LF")]))
+        expected = workspace_margin(p)
+        flipped = bytearray(good)
+        flipped[len(good) // 2] ^= 0xFF  # one byte of the sdf array: the zip's CRC-32 fails
+        corruptions = {
+            "garbage": b"not a numpy file",
+            "empty": b"",
+            "truncated": good[: len(good) // 2],
+            "flipped byte": bytes(flipped),
+        }
+        for name, damaged in corruptions.items():
+            path.write_bytes(damaged)
+            workspace_grid.cache_clear()
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                # Every kinematics call goes on: one warning naming the file, then the rebuild.
+                np.testing.assert_array_equal(workspace_margin(p), expected, err_msg=name)
+                np.testing.assert_array_equal(workspace_margin(p), expected, err_msg=name)
+            messages = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
+            assert len(messages) == 1, (name, messages)
+            assert "corrupt workspace cache" in messages[0] and str(path) in messages[0], name
+            assert path.read_bytes() == good, name  # rewritten whole (atomically)
+            assert not list(path.parent.glob(".*tmp")), name
+    finally:
+        workspace_grid.cache_clear()
 
 
 def test_flat_ground_at_standing_height_has_no_leg_collision():
@@ -302,5 +330,5 @@ def test_shifted_max_filters_equal_scipy(rng):
     heights = rng.normal(size=(40, 37))
     heights[3, 4] = -np.inf
     radii = np.array([0, 1, 2, 4])
-    for r, out in zip(radii, _max_filters(heights, radii), strict=True):
+    for r, out in zip(radii, max_filters(heights, radii), strict=True):
         np.testing.assert_array_equal(out, maximum_filter(heights, size=2 * r + 1, mode="nearest"))

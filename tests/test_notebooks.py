@@ -37,6 +37,7 @@ def test_parameters_cell_holds_profile_and_known_fields(path):
 
 def _copy_project(dest: Path) -> Path:
     shutil.copytree(ROOT / "notebooks", dest / "notebooks")
+    shutil.copytree(ROOT / "reference", dest / "reference")  # notebook 05 reads it
     (dest / "pyproject.toml").write_text("")
     return dest
 

@@ -8,14 +8,10 @@ import torch
 
 from replicate.cost import distance_cost, smooth_cost
 from replicate.foot import BALL, FLAT, SOFT, FootShape
+from replicate.labels import LabelSpec
+from replicate.maps import cell_position, position_cell
 from replicate.model import FootholdNet
-from replicate.planner import (
-    BaselinePlanner,
-    CnnPlanner,
-    OraclePlanner,
-    cell_position,
-    position_cell,
-)
+from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
 from replicate.rebalance import merge_levels
 
 RES = 0.02
@@ -73,7 +69,7 @@ def test_baseline_ignores_the_foot():
 def test_oracle_chooses_the_argmin_of_its_own_cost_map():
     rng = np.random.default_rng(2)
     h = _flat() + rng.normal(size=(40, 40)) * 0.01
-    oracle = OraclePlanner(cost_range=(0.0, 5.0))
+    oracle = OraclePlanner(LabelSpec(cost_range=(0.0, 5.0)))
     for foot in (BALL, FLAT, SOFT):
         choice = oracle.plan(h, (23, 27), foot)
         total = smooth_cost(choice.cost_map, 5) + distance_cost((40, 40), (23, 27), 35.0, RES)
@@ -126,7 +122,7 @@ def test_cnn_planner_agrees_with_the_oracle_on_a_flat_map(small_dataset):
         weighted_loss(model(x[k], f[k]), y[k], weights, ordinal=False).backward()
         optimiser.step()
     cnn = CnnPlanner(model, table)
-    oracle = OraclePlanner(cost_range=tuple(data.metadata["cost_range"]))
+    oracle = OraclePlanner(data.label_spec)
     flat = _flat()
     agree = np.isfinite(cnn.cost_map(flat, FLAT)) == np.isfinite(oracle.cost_map(flat, FLAT))
     assert agree.mean() > 0.6
@@ -169,3 +165,102 @@ def test_closed_form_normals_match_numpy_eigh():
     flat = np.diag([1.0, 1.0, 0.0])[None]  # points on a horizontal plane
     np.testing.assert_allclose(np.abs(smallest_eigenvector(flat)[0]), [0, 0, 1], atol=1e-12)
     np.testing.assert_allclose(smallest_eigenvector(np.zeros((1, 3, 3)))[0], [0, 0, 1])
+
+
+def _checkpoint(path, model, table, **extra):
+    from replicate.checkpoint import CHECKPOINT_FORMAT, save_checkpoint
+
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "model_config": model.config_dict(),
+        "model_state": model.state_dict(),
+        "class_table": table.as_dict(),
+        **extra,
+    }
+    return save_checkpoint(path, payload)
+
+
+def test_cnn_planner_treats_heights_outside_the_trained_range_as_infeasible(tmp_path):
+    from replicate.planner import reachable_height_range
+
+    torch.manual_seed(0)
+    table = merge_levels(np.ones(256), 5)
+    model = FootholdNet(num_classes=5)
+    cnn = CnnPlanner(model, table, height_range=(-0.8, 0.0))
+    # Heights of -1e6 m: J_K reaches nothing there, so neither may the network.
+    deep = cnn.plan(_flat(-1e6), (23, 27), BALL)
+    assert not deep.feasible and deep.cost == np.inf and np.isinf(deep.cost_map).all()
+    # Half the map beyond the range (a pit, and a wall above the hip): only the rest is chosen.
+    h = _flat()
+    h[:, :20] = -1e6
+    h[:5, 20:] = 0.3
+    choice = cnn.plan(h, (10, 10), BALL)
+    assert np.isinf(choice.cost_map[:, :20]).all() and np.isinf(choice.cost_map[:5]).all()
+    assert choice.index[1] >= 20 and choice.index[0] >= 5
+    assert choice.position[2] == pytest.approx(-HIP)
+    assert CnnPlanner(model, table).height_range is None  # None: no check
+    with pytest.raises(ValueError, match="height_range"):
+        CnnPlanner(model, table, height_range=(0.0, -0.8))
+    # from_checkpoint: the range the checkpoint records, else the robot's reachable heights.
+    recorded = _checkpoint(tmp_path / "a.pt", model, table, height_range=[-0.7, -0.3])
+    planner = CnnPlanner.from_checkpoint(recorded, optimise=False)
+    assert planner.height_range == (-0.7, -0.3)
+    assert not planner.plan(_flat(-0.75), (23, 27), BALL).feasible
+    old = _checkpoint(tmp_path / "b.pt", model, table)
+    planner = CnnPlanner.from_checkpoint(old, optimise=False)
+    lo, hi = planner.height_range
+    assert planner.height_range == reachable_height_range() and -0.8 < lo < -0.7 and hi == 0.0
+    assert not planner.plan(_flat(-1e6), (23, 27), BALL).feasible
+    broken = _checkpoint(tmp_path / "c.pt", model, table, height_range=[float("nan"), 0.0])
+    with pytest.raises(ValueError, match="height_range"):
+        CnnPlanner.from_checkpoint(broken, optimise=False)
+
+
+def test_cnn_planner_rejects_a_non_finite_alpha_d():
+    table = merge_levels(np.ones(256), 5)
+    model = FootholdNet(num_classes=5)
+    for alpha_d in (float("nan"), float("inf"), -1.0):
+        with pytest.raises(ValueError, match="alpha_d"):
+            CnnPlanner(model, table, alpha_d=alpha_d)
+    with pytest.raises(ValueError, match="smoothing"):
+        CnnPlanner(model, table, smoothing=4)
+
+
+def test_oracle_planner_rejects_an_inverted_cost_range():
+    with pytest.raises(ValueError, match="cost_range"):
+        OraclePlanner(LabelSpec(cost_range=(5.0, 0.0)))
+    with pytest.raises(ValueError, match="cost_range"):
+        OraclePlanner(LabelSpec(cost_range=(1.0, 1.0)))
+    with pytest.raises(ValueError, match="alpha_d"):
+        OraclePlanner(alpha_d=float("nan"))
+
+
+def test_baseline_planner_rejects_a_zero_resolution():
+    for resolution in (0, 0.0, -0.02, float("nan")):
+        with pytest.raises(ValueError, match="resolution"):
+            BaselinePlanner(resolution=resolution)
+
+
+def test_baseline_config_rejects_non_positive_radii_and_thresholds():
+    from replicate.planner import BaselineConfig
+
+    positive = (
+        "smoothing_radius",
+        "normal_radius",
+        "search_radius",
+        "disc_radius",
+        "step_radius",
+        "critical_slope",
+        "critical_roughness",
+        "critical_step",
+        "score_threshold",
+    )
+    for name in positive:
+        for value in (0.0, -0.05, float("nan"), float("inf")):
+            with pytest.raises(ValueError, match=name):
+                BaselineConfig(**{name: value})
+    with pytest.raises(ValueError, match="score_threshold"):
+        BaselineConfig(score_threshold=1.5)
+    with pytest.raises(ValueError, match="height_offset"):
+        BaselineConfig(height_offset=float("nan"))
+    BaselineConfig(height_offset=0.0, step_filter=True)  # zero offset and the step filter are fine

@@ -9,9 +9,8 @@ import pytest
 from conftest import ROOT
 from scipy.optimize import minimize_scalar
 
+from replicate.paths import reference_file
 from replicate.rebalance import ClassTable, class_weights, merge_levels, sei
-
-REFERENCE = ROOT.parent / "shared" / "reference"
 
 
 def test_sei_of_uniform_is_one_and_of_one_class_is_zero():
@@ -66,11 +65,12 @@ def test_too_many_classes_for_the_data_raise():
         merge_levels(np.ones(10), 3)
 
 
-@pytest.mark.skipif(not REFERENCE.is_dir(), reason="../shared/reference is not beside this clone")
 def test_weights_reproduce_the_released_models_with_w_c_1_1():
     """The released weights are eq. 12 with w_c = 1.1 of the released class frequencies."""
-    confusion = np.loadtxt(REFERENCE / "released_model_test_confusion_matrix.csv", delimiter=",")
-    released = json.loads((REFERENCE / "released_model_metadata.json").read_text())
+    confusion = np.loadtxt(
+        reference_file("released_model_test_confusion_matrix.csv", ROOT), delimiter=","
+    )
+    released = json.loads(reference_file("released_model_metadata.json", ROOT).read_text())
     target = np.array(released["classes_weights_with_workspace"])
     frequencies = confusion.sum(axis=1)  # true-class counts of the test split
     fit = minimize_scalar(

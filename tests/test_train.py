@@ -13,20 +13,16 @@ import pytest
 import torch
 from conftest import training_batch
 
+from replicate.checkpoint import CheckpointError, load_checkpoint, model_from_checkpoint
 from replicate.foot import training_feet
 from replicate.model import FootholdNet
 from replicate.planner import OraclePlanner
 from replicate.shards import Dataset
-from replicate.train import (
-    CheckpointError,
-    TrainConfig,
-    load_checkpoint,
-    model_from_checkpoint,
-    train,
-    weighted_loss,
-)
+from replicate.train import TrainConfig, stop_reason, train, weighted_loss
 
-TINY = TrainConfig(epochs=2, batch_size=8, rows_per_epoch=16, minutes=0.0, lr_schedule="cosine")
+TINY = TrainConfig(
+    train_epochs=2, batch_size=8, train_rows_per_epoch=16, train_minutes=0.0, lr_schedule="cosine"
+)
 
 
 def test_weighted_loss_is_eq11_with_the_ordinal_factor():
@@ -43,6 +39,29 @@ def test_weighted_loss_is_eq11_with_the_ordinal_factor():
     w = torch.tensor([3.0 * (2 + 1), 2.0 * (0 + 1)])  # class weight x (|argmax - y| + 1)
     expected = -(w[0] * lp[0, 2, 0, 0] + w[1] * lp[0, 1, 0, 1]) / w.sum()
     assert torch.isclose(weighted_loss(two, y, weights, ordinal=True), expected)
+
+
+def test_stop_reason_is_epochs_then_patience_then_time():
+    config = TrainConfig(train_epochs=10, early_stopping_patience=3, train_minutes=1.0)
+    assert stop_reason(0, stale=0, elapsed_s=10.0, config=config) is None
+    assert stop_reason(9, stale=0, elapsed_s=10.0, config=config) == "epochs"
+    assert stop_reason(4, stale=2, elapsed_s=10.0, config=config) is None
+    assert stop_reason(4, stale=3, elapsed_s=10.0, config=config) == "early stopping"
+    assert stop_reason(4, stale=0, elapsed_s=59.9, config=config) is None
+    assert stop_reason(4, stale=0, elapsed_s=60.0, config=config) == "time budget"
+    unlimited = replace(config, train_minutes=0.0)
+    assert stop_reason(4, stale=0, elapsed_s=1e9, config=unlimited) is None
+
+
+def test_train_config_takes_the_profiles_fields():
+    from replicate.profiles import get_profile
+
+    profile = get_profile("smoke")
+    config = TrainConfig.from_profile(profile)
+    assert config.train_epochs == profile.train_epochs
+    assert config.early_stopping_patience == profile.early_stopping_patience
+    assert config.train_rows_per_epoch == profile.train_rows_per_epoch
+    assert config.dropout == profile.dropout
 
 
 def test_a_tiny_overfit_halves_the_loss(small_dataset):
@@ -78,7 +97,8 @@ def test_checkpoint_round_trip_and_resume_equal_an_uninterrupted_run(small_datas
     for key, value in model.state_dict().items():
         assert torch.equal(value, saved[key])
     ckpt = load_checkpoint(straight)
-    assert ckpt["class_table"]["upper"][-1] == 255 and ckpt["normalisers"]["cx2"] > 0
+    assert ckpt["class_table"]["upper"][-1] == 255
+    assert ckpt["label_spec"] == Dataset(small_dataset).metadata["label_spec"]
     # The oracle of a checkpoint is exactly what the network learnt: it reproduces the labels.
     oracle = OraclePlanner.from_checkpoint(straight)
     data = Dataset(small_dataset)
@@ -107,7 +127,7 @@ class _Foreign:
 
 def test_corrupt_or_foreign_checkpoints_give_a_clear_error(small_dataset, tmp_path):
     good = train(
-        small_dataset, tmp_path / "m", replace(TINY, epochs=1), device="cpu", progress=False
+        small_dataset, tmp_path / "m", replace(TINY, train_epochs=1), device="cpu", progress=False
     )
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(good.read_bytes()[:1000])
@@ -133,8 +153,11 @@ def test_torchrun_data_parallel_trains_in_step_on_two_processes(small_dataset, t
     script = tmp_path / "ddp.py"
     script.write_text(
         "import hashlib, os, sys, torch\n"
-        "from replicate.train import TrainConfig, load_checkpoint, train\n"
-        "cfg = TrainConfig(epochs=2, batch_size=4, rows_per_epoch=16, minutes=0.0)\n"
+        "from replicate.checkpoint import load_checkpoint\n"
+        "from replicate.train import TrainConfig, train\n"
+        "cfg = TrainConfig(\n"
+        "    train_epochs=2, batch_size=4, train_rows_per_epoch=16, train_minutes=0.0\n"
+        ")\n"
         "best = train(sys.argv[1], sys.argv[2], cfg, device='cpu', progress=False)\n"
         "state = load_checkpoint(os.path.join(sys.argv[2], 'last.pt'))['model_state']\n"
         "digest = hashlib.sha256(b''.join(v.numpy().tobytes() for v in state.values()))\n"

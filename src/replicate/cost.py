@@ -32,8 +32,13 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import uniform_filter
 
-from replicate.foot import FootShape, _check_resolution
-from replicate.maps import check_elevation
+from replicate.foot import FootShape
+from replicate.maps import check_elevation, check_resolution
+
+#: eq. 2's weight [levels per metre] on the 0-255 label scale (the paper's alpha_d = 35).
+ALPHA_D = 35.0
+#: [cells] side of the moving average applied to a cost map before the argmin (paper: 5 x 5).
+SMOOTHING = 5
 
 #: Order of the fitted coefficients along the last axis of :attr:`TerrainFit.coefficients`.
 COEFFICIENT_NAMES = ("c0", "cx1", "cx2", "cy1", "cy2")
@@ -119,7 +124,7 @@ def fit_operator(foot: FootShape, resolution: float = 0.02) -> tuple[np.ndarray,
     residual : ndarray, shape (nx * ny, nx * ny)
         ``I - A solve``: ``residual @ h`` is ``h - fit`` at every footprint cell.
     """
-    solve, residual, _ = _fit_operator(foot.length, foot.width, _check_resolution(resolution))
+    solve, residual, _ = _fit_operator(foot.length, foot.width, check_resolution(resolution))
     return solve, residual
 
 
@@ -173,7 +178,7 @@ def fit_terrain(elevation: np.ndarray, foot: FootShape, resolution: float = 0.02
     TerrainFit
         Coefficients ``(sx, sy, 5)`` and residual ``J_f`` ``(sx, sy)``, float64.
     """
-    resolution = _check_resolution(resolution)
+    resolution = check_resolution(resolution)
     elevation = _check_elevation(elevation, foot, resolution)
     sx, sy = elevation.shape
     missing = np.isnan(elevation)
@@ -296,12 +301,12 @@ def smooth_cost(
 def distance_cost(
     shape: tuple[int, int],
     nominal: tuple[int, int],
-    alpha_d: float = 35.0,
+    alpha_d: float = ALPHA_D,
     resolution: float = 0.02,
 ) -> np.ndarray:
     """``alpha_d J_d = alpha_d |p - p_n|`` (eq. 2) over a map of ``shape`` cells, distances in m."""
     i, j = check_nominal(shape, nominal)
-    resolution = _check_resolution(resolution)
+    resolution = check_resolution(resolution)
     di = (np.arange(shape[0]) - i)[:, None]
     dj = (np.arange(shape[1]) - j)[None, :]
     return alpha_d * resolution * np.hypot(di, dj)
@@ -320,28 +325,56 @@ def check_nominal(shape: tuple[int, int], nominal: tuple[int, int]) -> tuple[int
     return int(i), int(j)
 
 
-def select_foothold(
-    cost: np.ndarray, nominal: tuple[int, int], alpha_d: float = 35.0, resolution: float = 0.02
-) -> tuple[int, int]:
-    """The optimal foothold ``argmin_p J(p) + alpha_d |p - p_n|`` (eqs. 1, 2, 9).
+def foothold_total(
+    cost: np.ndarray,
+    nominal: tuple[int, int],
+    alpha_d: float = ALPHA_D,
+    resolution: float = 0.02,
+    smoothing: int = SMOOTHING,
+) -> np.ndarray:
+    """The objective of eq. 1 over a map: ``J(p) + alpha_d |p - p_n|`` (eqs. 2, 9), with ``J``
+    the cost map averaged over ``smoothing`` x ``smoothing`` cells (:func:`smooth_cost`; 1 = as
+    given). ``inf`` where the cost is inf or NaN. Every planner and the regret study use it.
 
-    ``cost`` is the (smoothed) cost map; its units set the meaning of ``alpha_d`` (the paper's
-    35 is per metre on the network's 0-255 cost scale). Ties go to the lowest flat index.
-
-    Raises
-    ------
-    NoFeasibleFoothold
-        When no cell of ``cost`` is finite.
+    ``cost``'s units set the meaning of ``alpha_d`` (the paper's 35 is per metre on the network's
+    0-255 label scale).
     """
     cost = np.asarray(cost, dtype=np.float64)
     if cost.ndim != 2 or cost.size == 0:
         raise ValueError(f"cost must be a non-empty 2-D map, got shape {cost.shape}")
     if not math.isfinite(alpha_d) or alpha_d < 0:
         raise ValueError(f"alpha_d must be finite and >= 0, got {alpha_d!r}")
-    total = np.where(np.isfinite(cost), cost, np.inf) + distance_cost(
-        cost.shape, nominal, alpha_d, resolution
-    )
+    if smoothing == 1:
+        smoothed = np.where(np.isfinite(cost), cost, np.inf)
+    else:
+        smoothed = smooth_cost(cost, smoothing)
+    return smoothed + distance_cost(cost.shape, nominal, alpha_d, resolution)
+
+
+def argmin_cell(total: np.ndarray) -> tuple[int, int] | None:
+    """The cell of the smallest finite value of ``total`` (ties: the lowest flat index), or
+    ``None`` when no cell is finite."""
     if not np.isfinite(total).any():
+        return None
+    return divmod(int(np.argmin(total)), total.shape[1])
+
+
+def select_foothold(
+    cost: np.ndarray,
+    nominal: tuple[int, int],
+    alpha_d: float = ALPHA_D,
+    resolution: float = 0.02,
+    smoothing: int = 1,
+) -> tuple[int, int]:
+    """The optimal foothold ``argmin_p J(p) + alpha_d |p - p_n|`` (eqs. 1, 2, 9) of
+    :func:`foothold_total`; ``smoothing`` defaults to 1 (``cost`` is already smoothed).
+
+    Raises
+    ------
+    NoFeasibleFoothold
+        When no cell of ``cost`` is finite.
+    """
+    index = argmin_cell(foothold_total(cost, nominal, alpha_d, resolution, smoothing))
+    if index is None:
         raise NoFeasibleFoothold("no feasible cell in the cost map: every cell is inf or NaN")
-    flat = int(np.argmin(total))
-    return divmod(flat, cost.shape[1])
+    return index

@@ -40,26 +40,20 @@ import shutil
 import sys
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from replicate.cost import (
-    COEFFICIENT_NAMES,
-    CostNormalisers,
-    CostWeights,
-    cost_from_fit,
-    fit_terrain,
-)
-from replicate.environ import temporary_environ
-from replicate.foot import FLAT, FootShape, training_feet, unseen_feet
+from replicate.cost import COEFFICIENT_NAMES, CostNormalisers, fit_terrain
+from replicate.environ import exit_with_parent, one_thread
+from replicate.foot import FLAT, training_feet, unseen_feet
 from replicate.kinematics.cost import MARGIN_SCALE
+from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LabelSpec
 from replicate.paths import data_dir
 from replicate.profiles import Profile, get_profile
 from replicate.shards import (
-    INFEASIBLE,
     SPLITS,
     CorruptShard,
     Dataset,
@@ -71,7 +65,6 @@ from replicate.shards import (
 from replicate.storage import atomic_write_json, package_versions, read_json
 from replicate.terrain import world_map
 
-LEVELS = 255  # feasible levels 0..254; 255 (INFEASIBLE) is the infeasible label
 DATASET_VERSION = 1  # bump when the synthesis changes
 
 
@@ -84,11 +77,12 @@ class DatasetConfig:
     resolution: float = 0.02  # [m]
     patch_cells: int = 40  # [cells]
     world_cells: int = 600  # [cells]
-    patches: int = 5000  # patches, each labelled for every training foot
+    dataset_patches: int = 5000  # patches, each labelled for every training foot
     unseen_patches: int = 200  # patches labelled for the unseen feet
     shard_patches: int = 100
     calibration_patches: int = 200
-    hip_height_range: tuple[float, float] = (0.42, 0.60)  # [m]
+    hip_height_min: float = 0.42  # [m] hip above the patch's ground, lower end
+    hip_height_max: float = 0.60  # [m] upper end
     alpha_k: float = 1.0
     alpha_e: float = 1.0
     leg: str = "LF"
@@ -101,22 +95,11 @@ class DatasetConfig:
 
     @classmethod
     def from_profile(cls, profile: str | Profile, **overrides: Any) -> DatasetConfig:
-        """The dataset of a profile (its name or a :class:`~replicate.profiles.Profile`)."""
+        """The dataset of a profile (its name or a :class:`~replicate.profiles.Profile`): every
+        field the two share has the same name; the rest keep their defaults."""
         p = get_profile(profile) if isinstance(profile, str) else profile
-        config = cls(
-            profile=p.name,
-            seed=p.seed,
-            resolution=p.resolution,
-            patch_cells=p.patch_cells,
-            world_cells=p.world_cells,
-            patches=p.dataset_patches,
-            unseen_patches=p.unseen_patches,
-            shard_patches=p.shard_patches,
-            calibration_patches=p.calibration_patches,
-            hip_height_range=(p.hip_height_min, p.hip_height_max),
-            alpha_k=p.alpha_k,
-            alpha_e=p.alpha_e,
-        )
+        shared = {f.name for f in fields(cls)} & {f.name for f in fields(p)}
+        config = cls(profile=p.name, **{name: getattr(p, name) for name in shared - {"name"}})
         return replace(config, **overrides)
 
     @classmethod
@@ -126,13 +109,11 @@ class DatasetConfig:
         return cls(**fields)
 
     def __post_init__(self) -> None:
-        if self.patches < 1 or self.shard_patches < 1 or self.unseen_patches < 0:
-            raise ValueError("patches and shard_patches must be >= 1, unseen_patches >= 0")
-        lo, hi = self.hip_height_range
+        if self.dataset_patches < 1 or self.shard_patches < 1 or self.unseen_patches < 0:
+            raise ValueError("dataset_patches and shard_patches must be >= 1, unseen_patches >= 0")
+        lo, hi = self.hip_height_min, self.hip_height_max
         if not 0 < lo <= hi:
-            raise ValueError(
-                f"hip_height_range must be 0 < min <= max, got {self.hip_height_range}"
-            )
+            raise ValueError(f"hip heights must be 0 < min <= max, got min {lo}, max {hi}")
         if abs(sum(self.split_fractions) - 1.0) > 1e-9:
             raise ValueError(f"split_fractions must sum to 1, got {self.split_fractions}")
         if self.world_cells < 2 * self.patch_cells:
@@ -147,25 +128,19 @@ class DatasetConfig:
         text = json.dumps(self.as_dict(), sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
+    def label_spec(
+        self, normalisers: CostNormalisers, cost_range: tuple[float, float]
+    ) -> LabelSpec:
+        """The labels' spec: the calibration measured for this config plus its eq. 9 weights."""
+        return LabelSpec(normalisers, cost_range, self.alpha_k, self.alpha_e, self.margin_scale)
+
     def shards(self) -> list[str]:
         """Names of every shard: ``train_<k>`` then ``unseen_<k>``."""
-        n_train = -(-self.patches // self.shard_patches)
+        n_train = -(-self.dataset_patches // self.shard_patches)
         n_unseen = -(-self.unseen_patches // self.shard_patches)
         return [f"train_{k:05d}" for k in range(n_train)] + [
             f"unseen_{k:05d}" for k in range(n_unseen)
         ]
-
-
-@dataclass(frozen=True)
-class Calibration:
-    """Measured once per dataset: eq. 6's normalisers and the quantisation range of J_CNN."""
-
-    normalisers: CostNormalisers
-    cost_range: tuple[float, float]  # [J_lo, J_hi] mapped to levels 0 and 254
-
-    @classmethod
-    def from_metadata(cls, metadata: dict[str, Any]) -> Calibration:
-        return _calibration_from_json(metadata)
 
 
 # ----------------------------------------------------------------------------- sampling
@@ -194,7 +169,7 @@ def sample_patches(
     ci = rng.integers(half, cells - half + 1, size=count)
     cj = rng.integers(half, cells - half + 1, size=count)
     yaw = rng.integers(0, 4, size=count)
-    hip = rng.uniform(*config.hip_height_range, size=count)
+    hip = rng.uniform(config.hip_height_min, config.hip_height_max, size=count)
     for n in range(count):
         patch = world[ci[n] - half : ci[n] + half, cj[n] - half : cj[n] + half]
         patch = np.rot90(patch, -int(yaw[n]))
@@ -202,8 +177,9 @@ def sample_patches(
     return out
 
 
-def calibrate(config: DatasetConfig) -> Calibration:
-    """Measure the normalisers on the world map and the quantisation range on pilot patches."""
+def calibrate(config: DatasetConfig) -> LabelSpec:
+    """Measure the normalisers on the world map and the quantisation range on pilot patches;
+    returns the labels' spec (:class:`~replicate.labels.LabelSpec`)."""
     world = make_world(config)
     fit = fit_terrain(world, FLAT, config.resolution)
     lo_p, hi_p = config.normaliser_percentiles
@@ -220,61 +196,27 @@ def calibrate(config: DatasetConfig) -> Calibration:
         ranges[name] = float(max(hi - lo, 1e-6))
     normalisers = CostNormalisers(**ranges)
     pilot = sample_patches(world, _rng(config, 1), config.calibration_patches, config)
-    uncalibrated = Calibration(normalisers, (0.0, 1.0))
+    uncalibrated = config.label_spec(normalisers, (0.0, 1.0))  # J_CNN does not use the range
     values = np.concatenate(
         [
             cost[np.isfinite(cost)]
             for patch in pilot
-            for cost in joint_costs(patch.astype(np.float32), training_feet(), uncalibrated, config)
+            for cost in uncalibrated.joint_costs(
+                patch.astype(np.float32), training_feet(), config.leg, config.resolution
+            )
         ]
     )
     j_hi = float(np.percentile(values, config.quantisation_percentile)) if values.size else 1.0
-    return Calibration(normalisers, (0.0, max(j_hi, 1e-6)))
+    return config.label_spec(normalisers, (0.0, max(j_hi, 1e-6)))
 
 
 # ----------------------------------------------------------------------------- labels
-def joint_costs(
-    patch: np.ndarray,
-    feet: Sequence[FootShape],
-    calibration: Calibration,
-    config: DatasetConfig,
-) -> list[np.ndarray]:
-    """``J_CNN = a_K J_K + a_e J_e`` (eq. 9) of one patch for each foot; ``inf`` = infeasible."""
-    from replicate.kinematics import kinematic_cost
-
-    j_k = kinematic_cost(patch, config.leg, config.resolution, config.margin_scale)
-    fit = fit_terrain(patch, FLAT, config.resolution)
-    return [
-        config.alpha_k * j_k
-        + config.alpha_e * cost_from_fit(fit, foot, CostWeights(), calibration.normalisers)
-        for foot in feet
-    ]
-
-
-def quantise(cost: np.ndarray, cost_range: tuple[float, float]) -> np.ndarray:
-    """Levels 0..254 linear over ``cost_range`` (clipped), 255 where ``cost`` is inf or NaN."""
-    lo, hi = cost_range
-    finite = np.isfinite(cost)
-    scaled = np.clip((np.where(finite, cost, lo) - lo) / (hi - lo), 0.0, 1.0)
-    levels = np.rint(scaled * (LEVELS - 1)).astype(np.uint8)
-    levels[~finite] = INFEASIBLE
-    return levels
-
-
-def label_patch(
-    patch: np.ndarray, feet: Sequence[FootShape], calibration: Calibration, config: DatasetConfig
-) -> np.ndarray:
-    """Quantised labels ``(len(feet), sx, sy)`` uint8 of one patch (float16 heights)."""
-    costs = joint_costs(np.asarray(patch, dtype=np.float32), feet, calibration, config)
-    return np.stack([quantise(c, calibration.cost_range) for c in costs])
-
-
 def split_of_patches(config: DatasetConfig) -> np.ndarray:
     """Split index (0 train, 1 val, 2 test) of every training patch id, ``(patches,)``."""
-    order = _rng(config, 4).permutation(config.patches)
-    n_train = round(config.split_fractions[0] * config.patches)
-    n_val = round(config.split_fractions[1] * config.patches)
-    split = np.empty(config.patches, dtype=np.uint8)
+    order = _rng(config, 4).permutation(config.dataset_patches)
+    n_train = round(config.split_fractions[0] * config.dataset_patches)
+    n_val = round(config.split_fractions[1] * config.dataset_patches)
+    split = np.empty(config.dataset_patches, dtype=np.uint8)
     split[order[:n_train]] = 0
     split[order[n_train : n_train + n_val]] = 1
     split[order[n_train + n_val :]] = 2
@@ -282,12 +224,12 @@ def split_of_patches(config: DatasetConfig) -> np.ndarray:
 
 
 def build_shard(
-    config: DatasetConfig, name: str, calibration: Calibration
+    config: DatasetConfig, name: str, spec: LabelSpec
 ) -> dict[str, np.ndarray]:
-    """The arrays of shard ``name``: a pure function of (config, shard name, calibration)."""
+    """The arrays of shard ``name``: a pure function of (config, shard name, label spec)."""
     kind, index = name.split("_")
     k = int(index)
-    total = config.patches if kind == "train" else config.unseen_patches
+    total = config.dataset_patches if kind == "train" else config.unseen_patches
     start = k * config.shard_patches
     stop = min(start + config.shard_patches, total)
     if not 0 <= start < stop:
@@ -312,38 +254,32 @@ def build_shard(
         rows_n = slice(n * n_feet, (n + 1) * n_feet)
         arrays["inputs"][rows_n] = patch
         arrays["feet"][rows_n] = foot_array
-        arrays["labels"][rows_n] = label_patch(patch, feet, calibration, config)
+        arrays["labels"][rows_n] = spec.label(patch, feet, config.leg, config.resolution)
         arrays["patch_id"][rows_n] = start + n
         arrays["split"][rows_n] = splits[start + n] if splits is not None else 3
     return arrays
 
 
 # ----------------------------------------------------------------------------- workers
-_WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-
-
-def _calibrate_task(config: DatasetConfig) -> Calibration:
+def _calibrate_task(config: DatasetConfig) -> LabelSpec:
     return calibrate(config)
 
 
-def _shard_task(args: tuple[DatasetConfig, str, Calibration, str]) -> tuple[str, str, int]:
-    config, name, calibration, folder = args
-    arrays = build_shard(config, name, calibration)
+def _shard_task(args: tuple[DatasetConfig, str, LabelSpec, str]) -> tuple[str, str, int]:
+    config, name, spec, folder = args
+    arrays = build_shard(config, name, spec)
     digest = write_shard(Path(folder), name, arrays)
     return name, digest, len(arrays["labels"])
 
 
 def _pool(workers: int) -> ProcessPoolExecutor:
-    """Spawned workers (fresh interpreters: one BLAS thread each, set by ``_WORKER_ENV``)."""
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-
-
-def _calibration_to_json(cal: Calibration) -> dict[str, Any]:
-    return {"normalisers": asdict(cal.normalisers), "cost_range": list(cal.cost_range)}
-
-
-def _calibration_from_json(data: dict[str, Any]) -> Calibration:
-    return Calibration(CostNormalisers(**data["normalisers"]), tuple(data["cost_range"]))
+    """Spawned workers: fresh interpreters, one BLAS thread each (``environ.one_thread``), that
+    end when this process dies (``environ.exit_with_parent``: no orphan goes on writing shards)."""
+    return ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=exit_with_parent,
+    )
 
 
 def synthesize(
@@ -380,14 +316,14 @@ def synthesize(
             f"{out_dir} holds a dataset of another config (key {state.get('config_key')}, "
             f"this one {config.key}); delete it or choose another folder"
         )
-    with temporary_environ(**_WORKER_ENV), _pool(workers) as pool:
+    with one_thread(), _pool(workers) as pool:
         if state is None:
-            calibration = pool.submit(_calibrate_task, config).result()
+            spec = pool.submit(_calibrate_task, config).result()
             atomic_write_json(
-                state_path, {"config_key": config.key, **_calibration_to_json(calibration)}
+                state_path, {"config_key": config.key, "label_spec": spec.as_dict()}
             )
         else:
-            calibration = _calibration_from_json(state)
+            spec = LabelSpec.from_dict(state["label_spec"])
 
         digests: dict[str, str] = {}
         todo = []
@@ -396,7 +332,7 @@ def synthesize(
             if name in rebuild or not folder.exists():
                 todo.append(name)
                 continue
-            recorded = recorded_digest(folder)
+            recorded = recorded_digest(folder, config.profile)
             verify_shard(out_dir, name, recorded, config.profile)
             digests[name] = recorded
         rows_per = {n: _shard_rows(config, n) for n in names}
@@ -407,13 +343,13 @@ def synthesize(
             desc=f"labelled maps ({config.profile})",
             disable=not progress,
         )
-        tasks = [(config, name, calibration, str(shard_dir)) for name in todo]
+        tasks = [(config, name, spec, str(shard_dir)) for name in todo]
         for name, digest, rows in pool.map(_shard_task, tasks):
             digests[name] = digest
             bar.update(rows)
         bar.close()
 
-    write_metadata(out_dir, config, calibration, digests)
+    write_metadata(out_dir, config, spec, digests)
     return out_dir
 
 
@@ -434,29 +370,29 @@ def measure_throughput(config: DatasetConfig, workers: int = 1, shards: int | No
     import time
 
     shards = shards or 2 * workers
-    names = config.shards()[: min(shards, -(-config.patches // config.shard_patches))]
-    calibration = calibrate(config)
+    names = config.shards()[: min(shards, -(-config.dataset_patches // config.shard_patches))]
+    spec = calibrate(config)
     with tempfile.TemporaryDirectory() as tmp:
-        with temporary_environ(**_WORKER_ENV), _pool(workers) as pool:
+        with one_thread(), _pool(workers) as pool:
             list(pool.map(_warm_task, range(workers)))
             t0 = time.perf_counter()
-            done = list(pool.map(_shard_task, [(config, n, calibration, tmp) for n in names]))
+            done = list(pool.map(_shard_task, [(config, n, spec, tmp) for n in names]))
             seconds = time.perf_counter() - t0
     return sum(rows for _, _, rows in done) / seconds
 
 
 def _shard_rows(config: DatasetConfig, name: str) -> int:
     kind, index = name.split("_")
-    total = config.patches if kind == "train" else config.unseen_patches
+    total = config.dataset_patches if kind == "train" else config.unseen_patches
     start = int(index) * config.shard_patches
     feet = len(training_feet()) if kind == "train" else len(unseen_feet())
     return (min(start + config.shard_patches, total) - start) * feet
 
 
 def write_metadata(
-    out_dir: Path, config: DatasetConfig, calibration: Calibration, digests: dict[str, str]
+    out_dir: Path, config: DatasetConfig, spec: LabelSpec, digests: dict[str, str]
 ) -> Path:
-    """``metadata.json``: config, seeds, versions, calibration, counts and shard hashes."""
+    """``metadata.json``: config, seeds, versions, the label spec, counts and shard hashes."""
     data = ShardArrays(out_dir, sorted(digests))
     counts = {s: int(data.rows(s).size) for s in SPLITS}
     infeasible = data.infeasible_fraction()
@@ -473,11 +409,11 @@ def write_metadata(
                 "splits": [config.seed, 4],
             },
             "versions": package_versions(),
-            **_calibration_to_json(calibration),
-            "levels": {"feasible": LEVELS, "infeasible_label": INFEASIBLE},
+            "label_spec": spec.as_dict(),
+            "levels": {"feasible": FEASIBLE_LEVELS, "infeasible_label": INFEASIBLE},
             "counts": {
                 "rows": counts,
-                "patches": config.patches,
+                "patches": config.dataset_patches,
                 "unseen_patches": config.unseen_patches,
             },
             "infeasible_fraction": infeasible,

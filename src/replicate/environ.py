@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
+import time
 from collections.abc import Iterator
 
 
@@ -20,3 +22,51 @@ def temporary_environ(**variables: str) -> Iterator[None]:
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+
+
+#: The variables that cap the BLAS / OpenMP thread pools of NumPy, SciPy and PyTorch.
+ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def one_thread() -> contextlib.AbstractContextManager[None]:
+    """One BLAS / OpenMP thread for processes started inside the block (spawned pool workers
+    read it at start-up, so their results do not depend on the number of workers)."""
+    return temporary_environ(**ONE_THREAD)
+
+
+def set_one_thread() -> None:
+    """One BLAS / OpenMP thread for this process: call before NumPy is imported (benchmarks)."""
+    os.environ.update(ONE_THREAD)
+
+
+#: How often a pool worker checks that its parent is alive [s].
+PARENT_POLL = 0.5
+
+
+def exit_with_parent(poll: float = PARENT_POLL) -> None:
+    """Make this process end when its parent dies: a pool ``initializer``.
+
+    A daemon thread compares ``os.getppid()`` with the parent's PID every ``poll`` seconds; once
+    the parent is gone (the worker was re-parented, e.g. after a SIGKILL of the parent, which
+    runs no clean-up) it calls ``os._exit(1)``, so that no orphan worker goes on writing files.
+    Writes that were under way are left as temporary files, never as a partial final file (the
+    project writes to a temporary name, then renames it). POSIX; elsewhere the thread asks
+    :func:`multiprocessing.parent_process` whether the parent is alive.
+    """
+    import multiprocessing
+
+    parent = multiprocessing.parent_process()
+    # The PID multiprocessing started us from (so that a parent dead before this runs counts).
+    original = parent.pid if parent is not None and parent.pid else os.getppid()
+
+    def gone() -> bool:
+        if os.name == "posix":  # re-parented to init (or a subreaper) once the parent died
+            return os.getppid() != original
+        return parent is not None and not parent.is_alive()
+
+    def watch() -> None:
+        while not gone():
+            time.sleep(poll)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()

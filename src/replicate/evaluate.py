@@ -5,23 +5,38 @@
 - Per foot, on the test split (trained feet) and the unseen-feet split; a finer sweep of feet
   between the grid points, labelled analytically on a few test patches.
 - Foothold regret: on test patches, both cost maps on the label scale (levels 0..254, infeasible
-  ``inf``), the paper's 5 x 5 moving average, plus ``a_d |p - p_n|`` (a_d = 35 per metre) from the
-  nominal foothold (the standing foot); regret = the analytic total at the network's choice minus
-  the analytic optimum, in levels, with the distance between the two choices.
+  ``inf``) through eq. 1's objective (:func:`replicate.cost.foothold_total`: the paper's 5 x 5
+  moving average plus ``a_d |p - p_n|``, a_d = 35 per metre) from the nominal foothold (the
+  standing foot); regret = the analytic total at the network's choice minus the analytic optimum,
+  in levels, with the distance between the two choices.
+- Offline planner comparison (paper Sec. V, Fig. 9, Sec. VII-C): for each planner and foot, on
+  the same patches, the analytic contact cost ``J_e`` (eq. 6) at the chosen foothold, its distance
+  from the nominal foothold, how often the choice is kinematically infeasible (``J_K`` infinite)
+  or no feasible cell was found; and each planner's median latency per map.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import statistics
+import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from replicate.cost import distance_cost, smooth_cost
+from replicate.cost import (
+    ALPHA_D,
+    SMOOTHING,
+    CostNormalisers,
+    argmin_cell,
+    foothold_total,
+    terrain_cost,
+)
 from replicate.foot import FootShape
+from replicate.kinematics import kinematic_cost
+from replicate.maps import position_cell
 from replicate.model import FootholdNet
-from replicate.planner import ALPHA_D, SMOOTHING, position_cell
 from replicate.rebalance import ClassTable
 from replicate.shards import ShardArrays
 
@@ -155,18 +170,25 @@ def sweep_rmse(
 
 
 # ----------------------------------------------------------------------------- regret
-def label_levels(labels: np.ndarray) -> np.ndarray:
-    """Label levels as costs: 0..254, ``inf`` for the infeasible level 255."""
-    levels = labels.astype(np.float64)
-    levels[labels == 255] = np.inf
-    return levels
-
-
 @dataclass(frozen=True)
 class Regret:
     regret: np.ndarray  # (N,) levels; inf where the network chose an analytically infeasible cell
     distance: np.ndarray  # (N,) [m] between the network's and the analytic choice
     feasible: np.ndarray  # (N,) whether the map had any feasible cell
+
+    def summary(self) -> dict[str, float | int]:
+        """Median and mean regret [levels] over the picks that are analytically feasible, the
+        share of zero-regret and of infeasible picks, the median distance [m], the patches."""
+        finite = np.where(np.isinf(self.regret), np.nan, self.regret)
+        picked = self.regret[self.feasible]
+        return {
+            "median regret [levels]": float(np.nanmedian(finite)),
+            "mean regret [levels]": float(np.nanmean(finite)),
+            "zero-regret share": float(np.mean(picked == 0)),
+            "infeasible picks": float(np.mean(np.isinf(picked))),
+            "median distance [m]": float(np.nanmedian(self.distance)),
+            "patches": int(self.feasible.sum()),
+        }
 
 
 def foothold_regret(
@@ -178,20 +200,17 @@ def foothold_regret(
     smoothing: int = SMOOTHING,
 ) -> Regret:
     """Regret of choosing by ``network`` cost maps instead of ``analytic`` ones, ``(N, H, W)``."""
-    shape = analytic.shape[1:]
-    distance = distance_cost(shape, nominal, alpha_d, resolution)
     regret, gap, feasible = [], [], []
     for a, b in zip(analytic, network, strict=True):
-        total_a = smooth_cost(a, smoothing) + distance
-        total_b = smooth_cost(b, smoothing) + distance
-        if not np.isfinite(total_a).any():
+        total_a = foothold_total(a, nominal, alpha_d, resolution, smoothing)
+        best_a = argmin_cell(total_a)
+        if best_a is None:
             regret.append(np.nan), gap.append(np.nan), feasible.append(False)
             continue
-        best_a = np.unravel_index(np.argmin(total_a), shape)
-        if not np.isfinite(total_b).any():
+        best_b = argmin_cell(foothold_total(b, nominal, alpha_d, resolution, smoothing))
+        if best_b is None:
             regret.append(np.inf), gap.append(np.nan), feasible.append(True)
             continue
-        best_b = np.unravel_index(np.argmin(total_b), shape)
         regret.append(float(total_a[best_b] - total_a[best_a]))
         gap.append(float(np.hypot(*(np.subtract(best_a, best_b))) * resolution))
         feasible.append(True)
@@ -207,3 +226,78 @@ def nominal_cell(
     kin = leg_kinematics(leg)
     foot = kin.forward(standing_pose(leg)[None])[0] - kin.hip
     return position_cell((float(foot[0]), float(foot[1])), shape, resolution)
+
+
+# ----------------------------------------------------------------------------- planners offline
+def offline_comparison(
+    planners: Mapping[str, object],
+    patches: np.ndarray,
+    feet: Mapping[str, FootShape],
+    nominal: tuple[int, int],
+    normalisers: CostNormalisers,
+    resolution: float = 0.02,
+) -> tuple[list[dict[str, float | str]], dict[tuple[str, str], list[tuple[int, int]]]]:
+    """Per planner and foot: mean and median ``J_e`` at the choice, mean distance from the
+    nominal [m], infeasible-choice and no-foothold shares. Also returns every choice's index."""
+    rows, choices = [], {}
+    j_k = [kinematic_cost(p, "LF", resolution) for p in patches]
+    for foot_name, foot in feet.items():
+        j_e = [terrain_cost(p, foot, resolution, normalisers=normalisers) for p in patches]
+        for planner_name, planner in planners.items():
+            picked, costs, dists, infeasible, none = [], [], [], 0, 0
+            for k, patch in enumerate(patches):
+                choice = planner.plan(patch, nominal, foot, "LF")
+                picked.append(choice.index)
+                none += not choice.feasible
+                if not np.isfinite(j_k[k][choice.index]):
+                    infeasible += 1
+                    continue
+                costs.append(j_e[k][choice.index])
+                dists.append(np.hypot(*np.subtract(choice.index, nominal)) * resolution)
+            choices[(planner_name, foot_name)] = picked
+            n = len(patches)
+            rows.append(
+                {
+                    "planner": planner_name,
+                    "foot": foot_name,
+                    "J_e_mean": float(np.mean(costs)) if costs else float("nan"),
+                    "J_e_median": float(np.median(costs)) if costs else float("nan"),
+                    "distance_m_mean": float(np.mean(dists)) if dists else float("nan"),
+                    "infeasible_share": infeasible / n,
+                    "no_foothold_share": none / n,
+                    "patches": n,
+                }
+            )
+    return rows, choices
+
+
+def planner_latency(
+    planner: object,
+    elevation: np.ndarray,
+    nominal: tuple[int, int],
+    foot: FootShape,
+    repeats: int = 30,
+) -> float:
+    """Median wall time of one ``plan`` on one map [ms] (after three warm-up calls)."""
+    for _ in range(3):
+        planner.plan(elevation, nominal, foot)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        planner.plan(elevation, nominal, foot)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3
+
+
+def latency_table(
+    planners: Mapping[str, object],
+    patches: Sequence[np.ndarray],
+    nominal: tuple[int, int],
+    foot: FootShape,
+    repeats: int = 30,
+) -> dict[str, float]:
+    """Median latency per map [ms] of each planner, over the first few patches."""
+    return {
+        name: statistics.median(planner_latency(p, m, nominal, foot, repeats) for m in patches[:3])
+        for name, p in planners.items()
+    }

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from replicate.maps import check_resolution
+
 #: Half-width of the foot design space the network is trained on, for C_p and C_r [1/m].
 TRAINED_LIMIT = 2.4
 #: Grid step of the 5 x 5 design grid over [-TRAINED_LIMIT, TRAINED_LIMIT]^2 [1/m].
@@ -94,7 +96,7 @@ class FootShape:
         Each count is ``round(size / resolution)``; a quadratic fit needs at least 3 per axis,
         so a coarser resolution raises ``ValueError``.
         """
-        resolution = _check_resolution(resolution)
+        resolution = check_resolution(resolution)
         nx = round(self.length / resolution)
         ny = round(self.width / resolution)
         if nx < 3 or ny < 3:
@@ -118,16 +120,6 @@ class FootShape:
         """
         nx, ny = self.footprint_cells(resolution)
         return (nx // 2, nx - nx // 2 - 1), (ny // 2, ny - ny // 2 - 1)
-
-
-def _check_resolution(resolution: float) -> float:
-    if not isinstance(resolution, int | float | np.floating | np.integer) or not math.isfinite(
-        resolution
-    ):
-        raise ValueError(f"resolution must be a finite number of metres, got {resolution!r}")
-    if resolution <= 0:
-        raise ValueError(f"resolution must be positive, got {resolution} m")
-    return float(resolution)
 
 
 #: Ball foot, ANYmal C's own (paper Fig. 3, (14)).
@@ -161,7 +153,7 @@ def design_grid() -> list[tuple[int, int, FootShape]]:
 
 
 def training_feet() -> tuple[FootShape, ...]:
-    """The 13 training feet: grid points whose two indices have an even sum (design.md).
+    """The 13 training feet: grid points whose two indices have an even sum (docs/design.md).
 
     Ordered by ``(C_p, C_r)`` row-major. Contains the three presets.
     """

@@ -1,24 +1,101 @@
-"""Map geometry: cell coordinates of hip-centred elevation maps (design.md conventions).
+"""Map geometry: cells, positions and mirroring of hip-centred elevation maps
+(``docs/conventions.md``). Every module that turns a cell into a position, a position into a
+cell, or one leg's map into another's calls this module; nothing re-derives it.
 
 A map is ``(sx, sy)`` cells of ``resolution`` metres, axis 0 along x (forward), axis 1 along y
 (left), centred on the moving leg's hip projected on the ground: cell ``(i, j)`` has its centre at
-``x = (i - (sx - 1) / 2) * resolution``, ``y = (j - (sy - 1) / 2) * resolution``. Written once here.
+``x = (i - (sx - 1) / 2) * resolution``, ``y = (j - (sy - 1) / 2) * resolution``.
+
+Mirroring (ANYmal C is mirror-symmetric): a leg's map seen as the LF leg's map is the same array
+with y flipped for right legs and x flipped for hind legs (:data:`MIRROR`); the networks, the
+labels and the oracle are all built for LF, and every leg is planned on its mirrored map.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from replicate.foot import _check_resolution
+#: Sign flips that map a leg onto LF: the (x, y) mirror of positions about the hip.
+MIRROR = {"LF": (1, 1), "RF": (1, -1), "LH": (-1, 1), "RH": (-1, -1)}
+
+
+def check_resolution(resolution: float) -> float:
+    """The cell size as a positive finite float [m], or ``ValueError`` naming the problem."""
+    if not isinstance(resolution, int | float | np.floating | np.integer) or not math.isfinite(
+        resolution
+    ):
+        raise ValueError(f"resolution must be a finite number of metres, got {resolution!r}")
+    if resolution <= 0:
+        raise ValueError(f"resolution must be positive, got {resolution} m")
+    return float(resolution)
 
 
 def grid(shape: tuple[int, int], resolution: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
     """Cell-centre coordinates ``(x, y)``, each ``(sx, sy)`` [m], origin at the map's centre."""
-    resolution = _check_resolution(resolution)
+    resolution = check_resolution(resolution)
     sx, sy = shape
     x = (np.arange(sx) - (sx - 1) / 2.0) * resolution
     y = (np.arange(sy) - (sy - 1) / 2.0) * resolution
     return np.meshgrid(x, y, indexing="ij")
+
+
+def cell_position(index, shape: tuple[int, int], resolution: float):
+    """``(x, y)`` [m] of a cell's centre in the map frame; ``index`` is ``(i, j)`` of ints or of
+    arrays (then ``x`` and ``y`` are arrays of the same shape)."""
+    i, j = index
+    return (i - (shape[0] - 1) / 2) * resolution, (j - (shape[1] - 1) / 2) * resolution
+
+
+def position_cell(
+    xy: tuple[float, float], shape: tuple[int, int], resolution: float
+) -> tuple[int, int]:
+    """The cell holding map-frame position ``(x, y)`` [m]; ``ValueError`` outside the map."""
+    i = round(xy[0] / resolution + (shape[0] - 1) / 2)
+    j = round(xy[1] / resolution + (shape[1] - 1) / 2)
+    if not (0 <= i < shape[0] and 0 <= j < shape[1]):
+        raise ValueError(f"position {xy} lies outside the {shape[0]} x {shape[1]} map")
+    return i, j
+
+
+def position_cells(
+    x: np.ndarray,
+    y: np.ndarray,
+    shape: tuple[int, int],
+    resolution: float,
+    origin: tuple[float, float] = (0.0, 0.0),
+) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised :func:`position_cell`: integer cell arrays ``(i, j)`` of positions ``(x, y)``
+    in a frame where the map's centre lies at ``origin`` (e.g. base-frame points and a map centred
+    on the hip), clipped to the map (positions beyond its border get the border cell)."""
+    i = np.rint(np.asarray(x) / resolution + ((shape[0] - 1) / 2 - origin[0] / resolution))
+    j = np.rint(np.asarray(y) / resolution + ((shape[1] - 1) / 2 - origin[1] / resolution))
+    return (
+        np.clip(i, 0, shape[0] - 1).astype(np.intp),
+        np.clip(j, 0, shape[1] - 1).astype(np.intp),
+    )
+
+
+def map_extent(shape: tuple[int, int], resolution: float) -> tuple[float, float, float, float]:
+    """``(x_min, x_max, y_min, y_max)`` [m] of the map's outer cell borders."""
+    hx = shape[0] * resolution / 2
+    hy = shape[1] * resolution / 2
+    return -hx, hx, -hy, hy
+
+
+def mirror_map(array: np.ndarray, leg: str) -> np.ndarray:
+    """A map (or a stack of maps, last two axes) of ``leg`` seen as the LF leg's, and back (the
+    mirror is its own inverse). A view, not a copy."""
+    mx, my = MIRROR[leg]
+    return array[..., ::mx, ::my]
+
+
+def mirror_index(index: tuple[int, int], shape: tuple[int, int], leg: str) -> tuple[int, int]:
+    """The cell of ``index`` in :func:`mirror_map`'s array, and back."""
+    mx, my = MIRROR[leg]
+    i, j = index
+    return (i if mx > 0 else shape[0] - 1 - i, j if my > 0 else shape[1] - 1 - j)
 
 
 def check_elevation(elevation: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Where things live: the project root and the per-profile folders (design.md, project shape).
+"""Where things live: the project root and the per-profile folders (docs/design.md, project shape).
 
 The root is ``$REPLICATE_ROOT`` when set, else the checkout this package was installed from
 (``pip install -e .``), else the current directory. Paths never depend on the working directory
@@ -46,10 +46,37 @@ def runs_dir(profile: str, root: Path | None = None) -> Path:
     return (root or project_root()) / "runs" / profile
 
 
+#: ``reference/``: the authors' released reference files (``reference/README.md``).
+REFERENCE_DIR = "reference"
+
+
 def reference_dir(root: Path | None = None) -> Path:
-    """The authors' released reference files: ``$REPLICATE_REFERENCE``, else ``../shared/reference``
-    beside the project (comparison only, never training data)."""
+    """``reference/`` of the project: the authors' released reference files (comparison only,
+    never training data; see ``reference/README.md``). ``$REPLICATE_REFERENCE`` overrides it."""
     env = os.environ.get("REPLICATE_REFERENCE")
     if env:
         return Path(env)
-    return (root or project_root()).parent / "shared" / "reference"
+    return (root or project_root()) / REFERENCE_DIR
+
+
+def reference_file(name: str, root: Path | None = None) -> Path:
+    """The reference file ``name`` (e.g. ``"released_model_test_confusion_matrix.csv"``) in
+    :func:`reference_dir`; ``FileNotFoundError`` naming the file and the folder if it is missing."""
+    folder = reference_dir(root)
+    path = folder / name
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"reference file {name!r} is missing from {folder} (the authors' released files are "
+            "committed under reference/; see reference/README.md)"
+        )
+    return path
+
+
+def dataset_dir(profile: str, root: Path | None = None) -> Path:
+    """``data/<profile>/dataset/``: the labelled dataset (shards, metadata, class table)."""
+    return data_dir(profile, root) / "dataset"
+
+
+def model_dir(profile: str, root: Path | None = None) -> Path:
+    """``data/<profile>/model/``: the trained network (``best.pt``, ``last.pt``, history)."""
+    return data_dir(profile, root) / "model"

@@ -3,15 +3,16 @@ approximates, and the point-contact baseline it is compared against (paper Sec. 
 
 ``plan(elevation, nominal, foot, leg="LF") -> FootholdChoice`` for a hip-centred map (heights
 relative to the hip, NaN = missing), the nominal foothold's cell ``(i, j)`` and a foot. Legs other
-than LF are planned on the mirrored map (y flipped for right legs, x for hind legs; design.md) and
+than LF are planned on the mirrored map (right legs flip y, hind legs x; docs/conventions.md) and
 the choice is mirrored back, for all three planners alike.
 
 - :class:`CnnPlanner`: class probabilities -> expected cost from the class table's representative
-  levels -> 5 x 5 moving average -> + ``a_d |p - p_n|`` (a_d = 35 per metre on the 0-255 scale) ->
-  argmin over feasible cells (the most likely class is not the infeasible one).
+  levels -> eq. 1's objective of :func:`replicate.cost.foothold_total` (5 x 5 moving average,
+  + ``a_d |p - p_n|``, a_d = 35 per metre on the 0-255 label scale) -> argmin over feasible cells
+  (the most likely class is not the infeasible one, the height lies in the trained range).
 - :class:`OraclePlanner`: the same pipeline on the exact ``J_CNN = a_K J_K + a_e J_e`` on the same
-  scale (the dataset's calibration), not rounded to levels.
-- :class:`BaselinePlanner`: the point-contact planner of design.md (free_gait / traversability
+  scale (:class:`replicate.labels.LabelSpec`, the dataset's), not rounded to levels.
+- :class:`BaselinePlanner`: the point-contact planner of docs/design.md (free_gait / traversability
   estimation): smoothing, PCA normals, slope and roughness score, spiral search for the first disc
   wholly traversable; it ignores the foot shape, as the paper's baseline does.
 """
@@ -30,23 +31,25 @@ import torch
 from scipy import ndimage
 
 from replicate.cost import (
-    CostNormalisers,
-    CostWeights,
+    ALPHA_D,
+    SMOOTHING,
+    argmin_cell,
     check_nominal,
-    cost_from_fit,
-    fit_terrain,
-    smooth_cost,
+    foothold_total,
 )
-from replicate.cost import distance_cost as _distance
-from replicate.foot import FLAT, FootShape
-from replicate.kinematics import kinematic_cost, leg_kinematics
-from replicate.kinematics.cost import MARGIN_SCALE
-from replicate.kinematics.model import MIRROR, check_leg
-from replicate.maps import check_elevation, grid
+from replicate.foot import FootShape
+from replicate.kinematics import leg_kinematics
+from replicate.kinematics.model import check_leg
+from replicate.labels import LabelSpec
+from replicate.maps import (
+    cell_position,
+    check_elevation,
+    check_resolution,
+    grid,
+    mirror_index,
+    mirror_map,
+)
 from replicate.rebalance import ClassTable
-
-ALPHA_D = 35.0  # [levels per metre] eq. 2's weight on the 0-255 cost scale (paper)
-SMOOTHING = 5  # [cells] the paper's moving average
 
 
 @dataclass(frozen=True)
@@ -60,50 +63,61 @@ class FootholdChoice:
     feasible: bool  # whether any feasible cell existed (False: the nominal is returned)
 
 
-def cell_position(index, shape: tuple[int, int], resolution: float):
-    """``(x, y)`` [m] of a cell's centre (or of arrays of cells) in the hip-centred map frame."""
-    i, j = index
-    return (i - (shape[0] - 1) / 2) * resolution, (j - (shape[1] - 1) / 2) * resolution
-
-
-def position_cell(
-    xy: tuple[float, float], shape: tuple[int, int], resolution: float
-) -> tuple[int, int]:
-    """The cell holding map-frame position ``(x, y)`` [m]; ``ValueError`` outside the map."""
-    i = round(xy[0] / resolution + (shape[0] - 1) / 2)
-    j = round(xy[1] / resolution + (shape[1] - 1) / 2)
-    if not (0 <= i < shape[0] and 0 <= j < shape[1]):
-        raise ValueError(f"position {xy} lies outside the {shape[0]} x {shape[1]} map")
-    return i, j
-
-
-def _mirror(array: np.ndarray, leg: str) -> np.ndarray:
-    """Map (or stack of maps, last two axes) of ``leg`` seen as the LF leg's, and back."""
-    mx, my = MIRROR[leg]
-    return array[..., ::mx, ::my]
-
-
-def _mirror_index(index: tuple[int, int], shape: tuple[int, int], leg: str) -> tuple[int, int]:
-    mx, my = MIRROR[leg]
-    i, j = index
-    return (i if mx > 0 else shape[0] - 1 - i, j if my > 0 else shape[1] - 1 - j)
-
-
 def expected_levels(probabilities: np.ndarray, table: ClassTable) -> np.ndarray:
     """Cost maps on the label scale from class probabilities ``(N, C, H, W)``: the expectation
     of the classes' representative levels (infeasible = 255), ``inf`` where the most likely
     class is the infeasible one."""
-    levels = table.representative_levels  # (C,), infeasible 255
+    levels = table.representative_levels  # (C,), the infeasible class at INFEASIBLE
     expected = np.einsum("nchw,c->nhw", probabilities, levels)
     infeasible = probabilities.argmax(axis=1) == table.n_classes - 1
     return np.where(infeasible, np.inf, expected)
 
 
+def reachable_height_range() -> tuple[float, float]:
+    """The hip-relative heights [m] a foothold can physically have, from the leg's kinematics:
+    ``(-(max_reach + contact_offset), 0.0)``, about ``(-0.726, 0.0)`` for ANYmal C.
+
+    Below: no FOOT position lies farther than :attr:`~replicate.kinematics.LegKinematics.max_reach`
+    (0.719 m) from the hip, and the sole touches the ground ``contact_offset`` (7.5 mm) below the
+    FOOT frame. Above: nothing above the hip, which no training patch reaches (hips 0.42-0.60 m
+    above the patch's ground) and which needs a knee folded up beside the hip. The conservative
+    range :meth:`CnnPlanner.from_checkpoint` uses when a checkpoint records no ``height_range``.
+    """
+    kin = leg_kinematics("LF")
+    return (-(kin.max_reach + kin.contact_offset), 0.0)
+
+
+def check_height_range(height_range) -> tuple[float, float] | None:
+    """``None`` or a ``(min, max)`` pair of finite heights [m] with min < max, as floats."""
+    if height_range is None:
+        return None
+    try:
+        lo, hi = (float(v) for v in height_range)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"height_range must be a (min, max) pair of heights in metres, got {height_range!r}"
+        ) from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ValueError(f"height_range must be finite with min < max, got {height_range!r}")
+    return lo, hi
+
+
 class _Planner:
-    """Shared plan(): mirror to LF, cost map, smoothing, distance term, argmin, mirror back."""
+    """Shared plan(): mirror to LF, cost map, eq. 1's objective (:func:`~replicate.cost.
+    foothold_total`: smoothing and distance term), argmin, mirror back."""
 
     resolution: float = 0.02
     alpha_d: float = ALPHA_D
+    smoothing: int = SMOOTHING
+
+    def _set_selection(self, resolution: float, alpha_d: float, smoothing: int) -> None:
+        """Validate and keep the selection parameters of eqs. 1 and 2."""
+        self.resolution = check_resolution(resolution)
+        if not isinstance(alpha_d, int | float) or not math.isfinite(alpha_d) or alpha_d < 0:
+            raise ValueError(f"alpha_d must be finite and >= 0, got {alpha_d!r}")
+        if not isinstance(smoothing, int) or smoothing < 1 or smoothing % 2 == 0:
+            raise ValueError(f"smoothing must be a positive odd number of cells, got {smoothing!r}")
+        self.alpha_d, self.smoothing = float(alpha_d), smoothing
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:  # LF frame
         raise NotImplementedError
@@ -114,72 +128,66 @@ class _Planner:
         elevation = check_elevation(elevation)
         check_leg(leg)
         nominal = check_nominal(elevation.shape, nominal)
-        ref_map = _mirror(elevation, leg)
-        ref_nominal = _mirror_index(nominal, elevation.shape, leg)
-        cost = self.cost_map(ref_map, foot)
-        total = smooth_cost(cost, SMOOTHING) + _distance(
-            cost.shape, ref_nominal, self.alpha_d, self.resolution
-        )
-        return self._choice(elevation, _mirror(cost, leg), _mirror(total, leg), nominal)
+        ref_nominal = mirror_index(nominal, elevation.shape, leg)
+        cost = self.cost_map(mirror_map(elevation, leg), foot)
+        total = foothold_total(cost, ref_nominal, self.alpha_d, self.resolution, self.smoothing)
+        return self._choice(elevation, mirror_map(cost, leg), mirror_map(total, leg), nominal)
 
     def _choice(
         self, elevation: np.ndarray, cost: np.ndarray, total: np.ndarray, nominal: tuple[int, int]
     ) -> FootholdChoice:
-        feasible = bool(np.isfinite(total).any())
-        index = divmod(int(np.argmin(total)), total.shape[1]) if feasible else nominal
+        best = argmin_cell(total)
+        index = best if best is not None else nominal
         x, y = cell_position(index, elevation.shape, self.resolution)
         return FootholdChoice(
             index=index,
             position=(x, y, float(elevation[index])),
-            cost=float(total[index]) if feasible else math.inf,
+            cost=float(total[index]) if best is not None else math.inf,
             cost_map=cost,
-            feasible=feasible,
+            feasible=best is not None,
         )
 
 
 class OraclePlanner(_Planner):
-    """The exact analytic planner: ``J_CNN`` (eq. 9) on the network's 0-254 scale."""
+    """The exact analytic planner: ``J_CNN`` (eq. 9) of a :class:`~replicate.labels.LabelSpec`
+    on the label scale (0..254, not rounded), through the same selection as the network."""
 
     def __init__(
         self,
-        normalisers: CostNormalisers | None = None,
-        cost_range: tuple[float, float] = (0.0, 5.0),
-        alpha_k: float = 1.0,
-        alpha_e: float = 1.0,
+        spec: LabelSpec | None = None,
         resolution: float = 0.02,
         alpha_d: float = ALPHA_D,
-        margin_scale: float = MARGIN_SCALE,
+        smoothing: int = SMOOTHING,
     ) -> None:
-        self.normalisers = normalisers or CostNormalisers()
-        self.cost_range = cost_range
-        self.alpha_k, self.alpha_e = alpha_k, alpha_e
-        self.resolution, self.alpha_d = resolution, alpha_d
-        self.margin_scale = margin_scale
+        if spec is not None and not isinstance(spec, LabelSpec):
+            raise TypeError(f"spec must be a LabelSpec, got {type(spec).__name__}")
+        self.spec = spec or LabelSpec()
+        self._set_selection(resolution, alpha_d, smoothing)
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path) -> OraclePlanner:
-        """The oracle on the scale of a trained network: its dataset's calibration and eq. 9's
-        weights and margin function, so that it is exactly what the network learnt."""
-        from replicate.train import load_checkpoint
+    def from_checkpoint(cls, path: str | Path, **selection) -> OraclePlanner:
+        """The oracle of a trained network: the label spec its dataset used (eq. 9's weights,
+        normalisers, quantisation range, margin scale), so that it is exactly what it learnt."""
+        from replicate.checkpoint import load_checkpoint
 
-        ckpt = load_checkpoint(path)
-        return cls(
-            CostNormalisers(**ckpt["normalisers"]),
-            tuple(ckpt["cost_range"]),
-            **ckpt["cost_weights"],
-        )
+        return cls(LabelSpec.from_dict(load_checkpoint(path)["label_spec"]), **selection)
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
-        j_k = kinematic_cost(elevation, "LF", self.resolution, self.margin_scale)
-        fit = fit_terrain(elevation, FLAT, self.resolution)
-        j_e = cost_from_fit(fit, foot, CostWeights(), self.normalisers)
-        joint = self.alpha_k * j_k + self.alpha_e * j_e
-        lo, hi = self.cost_range
-        return np.where(np.isfinite(joint), np.clip((joint - lo) / (hi - lo), 0, 1) * 254, np.inf)
+        (joint,) = self.spec.joint_costs(elevation, [foot], "LF", self.resolution)
+        return self.spec.scale(joint)
 
 
 class CnnPlanner(_Planner):
-    """The paper's planner: the network's expected cost, smoothed, plus the distance term."""
+    """The paper's planner: the network's expected cost, smoothed, plus the distance term.
+
+    ``height_range``: the ``(min, max)`` hip-relative heights [m] the network was trained on.
+    Cells outside it are infeasible (``inf`` cost): the network has never seen such heights and
+    would extrapolate (a hole 1 km deep would look like ordinary ground); the network reads them
+    clipped to the range, so that their neighbours still see a drop or a wall. ``None`` (the
+    constructor's default) checks nothing. :meth:`from_checkpoint` takes the range the
+    checkpoint records (``"height_range"``, over its training inputs), else the physical
+    :func:`reachable_height_range`.
+    """
 
     def __init__(
         self,
@@ -189,27 +197,56 @@ class CnnPlanner(_Planner):
         alpha_d: float = ALPHA_D,
         patch_cells: int = 40,
         eager: torch.nn.Module | None = None,
+        smoothing: int = SMOOTHING,
+        height_range: tuple[float, float] | None = None,
     ) -> None:
+        if not isinstance(table, ClassTable):
+            raise TypeError(f"table must be a ClassTable, got {type(table).__name__}")
+        integral = isinstance(patch_cells, int | float | np.integer) and not isinstance(
+            patch_cells, bool
+        )
+        if not integral or not math.isfinite(patch_cells) or patch_cells != int(patch_cells):
+            raise ValueError(f"patch_cells must be a whole number of cells, got {patch_cells!r}")
+        if patch_cells < 1:
+            raise ValueError(f"patch_cells must be positive, got {patch_cells!r}")
+        patch_cells = int(patch_cells)
+        self._set_selection(resolution, alpha_d, smoothing)
+        self.height_range = check_height_range(height_range)
         self.model = model.eval()
         self.eager = eager  # the eager network behind an optimised ``model``, when known
         self.table = table
-        self.resolution, self.alpha_d, self.patch_cells = resolution, alpha_d, patch_cells
+        self.patch_cells = patch_cells
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, optimise: bool = True) -> CnnPlanner:
-        """A planner from a ``best.pt``; ``optimise`` freezes the network for fast inference."""
+    def from_checkpoint(cls, path: str | Path, optimise: bool = True, **selection) -> CnnPlanner:
+        """A planner from a ``best.pt``; ``optimise`` freezes the network for fast inference.
+
+        Its ``height_range`` is the checkpoint's (the training inputs' ``[min, max]``), else
+        :func:`reachable_height_range`; a ``height_range`` keyword overrides both.
+        """
+        from replicate.checkpoint import load_checkpoint, model_from_checkpoint
         from replicate.model import optimise_for_inference
-        from replicate.train import load_checkpoint, model_from_checkpoint
 
         ckpt = load_checkpoint(path)
         model = model_from_checkpoint(ckpt)
         table = ClassTable.from_dict(ckpt["class_table"])
+        if "height_range" not in selection:
+            recorded = ckpt.get("height_range")
+            try:
+                selection["height_range"] = (
+                    reachable_height_range() if recorded is None else check_height_range(recorded)
+                )
+            except ValueError as err:
+                raise ValueError(
+                    f"{path}: the checkpoint's height_range is unusable: {err}"
+                ) from None
         net = optimise_for_inference(model) if optimise else model
-        return cls(net, table, patch_cells=model.config.patch_cells, eager=model)
+        return cls(net, table, patch_cells=model.config.patch_cells, eager=model, **selection)
 
     def cost_maps(self, elevations: np.ndarray, feet: Sequence[FootShape]) -> np.ndarray:
         """Batched expected-cost maps ``(N, 40, 40)`` of N maps (LF frame), one foot each; ``inf``
-        where the infeasible class is the most likely or the cell is missing."""
+        where the infeasible class is the most likely, the cell is missing or its height lies
+        outside ``height_range``."""
         maps = np.asarray(elevations, dtype=np.float32)
         n = self.patch_cells
         if maps.ndim != 3 or maps.shape[1:] != (n, n):
@@ -224,13 +261,23 @@ class CnnPlanner(_Planner):
                     stacklevel=3,
                 )
         missing = np.isnan(maps)
-        filled = np.where(missing, np.nanmedian(maps, axis=(1, 2), keepdims=True), maps)
+        if self.height_range is not None:
+            lo, hi = self.height_range
+            outside = ~missing & ((maps < lo) | (maps > hi))
+            with warnings.catch_warnings():  # a map wholly missing or outside: all-NaN median
+                warnings.simplefilter("ignore", RuntimeWarning)
+                median = np.nanmedian(np.where(outside, np.nan, maps), axis=(1, 2), keepdims=True)
+            maps = np.clip(maps, lo, hi)  # NaN stays NaN
+        else:
+            outside = np.zeros_like(missing)
+            median = np.nanmedian(maps, axis=(1, 2), keepdims=True)
+        filled = np.where(missing, median, maps)
         filled = np.nan_to_num(filled, nan=0.0)
-        x = torch.from_numpy(filled)[:, None]
+        x = torch.from_numpy(np.ascontiguousarray(filled, dtype=np.float32))[:, None]
         f = torch.tensor([[foot.cp, foot.cr] for foot in feet], dtype=torch.float32)
         with torch.inference_mode():
             p = torch.softmax(self.model(x, f), dim=1).numpy()
-        return np.where(missing, np.inf, expected_levels(p, self.table))
+        return np.where(missing | outside, np.inf, expected_levels(p, self.table))
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
         return self.cost_maps(elevation[None], [foot])[0]
@@ -238,7 +285,7 @@ class CnnPlanner(_Planner):
 
 @dataclass(frozen=True)
 class BaselineConfig:
-    """The point-contact planner's public configuration (design.md, "Planners")."""
+    """The point-contact planner's public configuration (docs/design.md, "Planners")."""
 
     smoothing_radius: float = 0.06  # [m] elevation_smooth: mean of valid cells within it
     normal_radius: float = 0.05  # [m] PCA normals over the points within it
@@ -251,6 +298,37 @@ class BaselineConfig:
     step_filter: bool = False  # the older traversability chain's step filter (option)
     step_radius: float = 0.04  # [m]
     critical_step: float = 0.12  # [m]
+
+    def __post_init__(self) -> None:
+        def number(name: str) -> float:
+            value = getattr(self, name)
+            ok = isinstance(value, int | float | np.integer | np.floating)
+            if isinstance(value, bool) or not ok or not math.isfinite(value):
+                raise ValueError(f"BaselineConfig.{name} must be a finite number, got {value!r}")
+            return float(value)
+
+        for name in (
+            "smoothing_radius",
+            "normal_radius",
+            "search_radius",
+            "disc_radius",
+            "step_radius",
+            "critical_slope",
+            "critical_roughness",
+            "critical_step",
+        ):
+            if number(name) <= 0:
+                raise ValueError(
+                    f"BaselineConfig.{name} must be positive, got {getattr(self, name)}"
+                )
+        if not 0 < number("score_threshold") <= 1:
+            raise ValueError(
+                f"BaselineConfig.score_threshold must lie in (0, 1] (the score's range), got "
+                f"{self.score_threshold}"
+            )
+        number("height_offset")
+        if not isinstance(self.step_filter, bool | np.bool_):
+            raise ValueError(f"BaselineConfig.step_filter must be a bool, got {self.step_filter!r}")
 
 
 def smallest_eigenvector(a: np.ndarray) -> np.ndarray:
@@ -298,8 +376,11 @@ class BaselinePlanner(_Planner):
     """The point-contact baseline: slope/roughness traversability and a spiral disc search."""
 
     def __init__(self, config: BaselineConfig | None = None, resolution: float = 0.02) -> None:
+        if config is not None and not isinstance(config, BaselineConfig):
+            raise TypeError(f"config must be a BaselineConfig, got {type(config).__name__}")
         self.config = config or BaselineConfig()
-        self.resolution = resolution
+        # The spiral search replaces eq. 1's selection; alpha_d and smoothing keep their defaults.
+        self._set_selection(resolution, ALPHA_D, SMOOTHING)
 
     def traversability(self, elevation: np.ndarray) -> dict[str, np.ndarray]:
         """Smoothed elevation, slope [rad], roughness [m], score and the traversable mask."""

@@ -1,4 +1,4 @@
-"""Run profiles: every size of every notebook in one place (design.md, "Profiles").
+"""Run profiles: every size of every notebook in one place (docs/design.md, "Profiles").
 
 - ``smoke``: the whole chain in minutes, for tests and CI;
 - ``default``: the CPU run a newcomer gets from ``make reproduce``;
@@ -23,7 +23,7 @@ class Profile:
     name: str = "default"
     seed: int = 0  # master seed: every Generator of the run derives from it
 
-    # Maps (design.md conventions)
+    # Maps (docs/conventions.md)
     resolution: float = 0.02  # [m] cell size of every elevation map
     patch_cells: int = 40  # [cells] side of the hip-centred patch (s_x = s_y = 40)
     hip_height: float = 0.5  # [m] hip above the ground for example patches
@@ -59,6 +59,7 @@ class Profile:
     train_minutes: float = 22.0  # [min] wall-time budget; training stops after the epoch past it
     train_rows_per_epoch: int = 0  # rows drawn per epoch (0: the whole training split)
     ordinal_loss: bool = True  # multiply the loss by |argmax - label| + 1 (authors' code)
+    dropout: float = 0.3  # encoder dropout rate (Table II; nn.Dropout2d)
 
     # Evaluation (eq. 13, Fig. 8, regret)
     sweep_step: float = 0.6  # [1/m] step of the fine foot sweep over [-2.4, 2.4]^2

@@ -17,12 +17,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-INFEASIBLE_LEVEL = 255
-FEASIBLE_LEVELS = 255
+from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LEVELS, MAX_LEVEL
+from replicate.storage import atomic_write_json
+
+CLASSES_FILE = "classes.json"  # the class table and weights, beside the dataset's metadata
 
 
 def sei(counts: np.ndarray) -> float:
@@ -72,14 +75,14 @@ class ClassTable:
     def representative_costs(self) -> np.ndarray:
         """The cost of each class's midpoint; ``inf`` for the infeasible class."""
         lo, hi = self.cost_range
-        costs = lo + self.representative_levels / (FEASIBLE_LEVELS - 1) * (hi - lo)
+        costs = lo + self.representative_levels / MAX_LEVEL * (hi - lo)
         costs[-1] = np.inf
         return costs
 
     @property
     def lookup(self) -> np.ndarray:
         """``(256,)`` uint8: the class of every label level."""
-        table = np.empty(256, dtype=np.uint8)
+        table = np.empty(LEVELS, dtype=np.uint8)
         for k, (a, b) in enumerate(zip(self.lower, self.upper, strict=True)):
             table[a : b + 1] = k
         return table
@@ -122,8 +125,8 @@ class ClassTable:
             lower.shape == upper.shape
             and len(lower) >= 2
             and lower[0] == 0
-            and upper[-2] == FEASIBLE_LEVELS - 1
-            and lower[-1] == upper[-1] == INFEASIBLE_LEVEL
+            and upper[-2] == MAX_LEVEL
+            and lower[-1] == upper[-1] == INFEASIBLE
             and np.all(upper >= lower)
             and np.all(lower[1:-1] == upper[:-2] + 1)
         )
@@ -147,8 +150,8 @@ def merge_levels(
         The labels' quantisation range, for the representative costs.
     """
     counts = np.asarray(level_counts, dtype=np.float64)
-    if counts.shape != (256,):
-        raise ValueError(f"level_counts must have shape (256,), got {counts.shape}")
+    if counts.shape != (LEVELS,):
+        raise ValueError(f"level_counts must have shape ({LEVELS},), got {counts.shape}")
     feasible = counts[:FEASIBLE_LEVELS]
     n_feasible = n_classes - 1
     if not 1 <= n_feasible <= np.count_nonzero(feasible):
@@ -174,9 +177,82 @@ def merge_levels(
             remaining -= acc
             start, acc = b + 1, 0.0
     lower.append(start)
-    upper.append(FEASIBLE_LEVELS - 1)
-    lower.append(INFEASIBLE_LEVEL)
-    upper.append(INFEASIBLE_LEVEL)
+    upper.append(MAX_LEVEL)
+    lower.append(INFEASIBLE)
+    upper.append(INFEASIBLE)
     table = ClassTable(np.array(lower), np.array(upper), tuple(map(float, cost_range)))
     table.check()
     return table
+
+
+@dataclass(frozen=True)
+class Rebalancing:
+    """Algorithm 1 and eq. 12 applied to a dataset's training split."""
+
+    level_counts: np.ndarray  # (256,) label histogram of the training split
+    table: ClassTable
+    class_counts: np.ndarray  # (n_classes,)
+    weights: np.ndarray  # (n_classes,) eq. 12
+    w_c: float
+    dataset_config_key: str
+
+    def classes(self) -> dict[str, Any]:
+        """The content of ``classes.json``: the table, the weights and the dataset's key."""
+        return {
+            **self.table.as_dict(),
+            "weights": self.weights.tolist(),
+            "class_counts": self.class_counts.tolist(),
+            "w_c": self.w_c,
+            "dataset_config_key": self.dataset_config_key,
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """Table I's numbers (SEI before and after, bin width) and the classes."""
+        feasible_levels = self.level_counts[:FEASIBLE_LEVELS]
+        return {
+            "raw_classes": LEVELS,
+            "raw_sei": sei(self.level_counts),
+            "classes": self.table.n_classes,
+            "sei": sei(self.class_counts),
+            "mean_bin_width": float(self.table.widths.mean()),
+            "raw_sei_feasible": sei(feasible_levels),
+            "sei_feasible": sei(self.class_counts[:-1]),
+            "infeasible_fraction": float(
+                self.level_counts[INFEASIBLE] / max(self.level_counts.sum(), 1)
+            ),
+            "class_lower": self.table.lower.tolist(),
+            "class_upper": self.table.upper.tolist(),
+            "weights": self.weights.tolist(),
+            "w_c": self.w_c,
+        }
+
+
+def rebalance_dataset(
+    dataset_dir: str | Path, n_classes: int = 17, w_c: float = 1.1
+) -> Rebalancing:
+    """Merge a dataset's levels into ``n_classes`` classes (Algorithm 1) on its training split,
+    weight them (eq. 12) and write ``classes.json`` beside its metadata (atomically)."""
+    from replicate.shards import Dataset
+
+    dataset_dir = Path(dataset_dir)
+    data = Dataset(dataset_dir)
+    levels = data.label_histogram("train")
+    table = merge_levels(levels, n_classes, data.label_spec.cost_range)
+    counts = table.class_counts(levels)
+    result = Rebalancing(
+        levels, table, counts, class_weights(counts, w_c), w_c, data.metadata["config_key"]
+    )
+    atomic_write_json(dataset_dir / CLASSES_FILE, result.classes())
+    return result
+
+
+def read_classes(dataset_dir: str | Path, dataset_config_key: str) -> tuple[ClassTable, np.ndarray]:
+    """The class table and weights of ``classes.json``; ``ValueError`` when it belongs to another
+    dataset (rerun the rebalancing, notebook 03)."""
+    from replicate.storage import read_json
+
+    path = Path(dataset_dir) / CLASSES_FILE
+    classes = read_json(path)
+    if classes.get("dataset_config_key") != dataset_config_key:
+        raise ValueError(f"{path} belongs to another dataset: rerun notebook 03")
+    return ClassTable.from_dict(classes), np.asarray(classes["weights"], dtype=np.float64)

@@ -12,7 +12,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from replicate.paths import figures_dir
+from replicate.paper import (
+    DATASET,
+    FIG6_MAX_COST_SAMPLES,
+    LATENCY_MS,
+    PLATFORM,
+    TABLE_I,
+    TRAINING,
+)
+from replicate.paper import RESULTS as PAPER
+from replicate.paths import figures_dir, project_root
 from replicate.storage import atomic_write_bytes, read_json
 
 RESULTS_MD = "results.md"
@@ -74,7 +83,7 @@ ROWS: tuple[Row, ...] = (
         "Foot models (Fig. 3): (C_p, C_r) of ball, flat, soft [1/m]",
         ("01_foot_model.feet.ball", "01_foot_model.feet.flat", "01_foot_model.feet.soft"),
         lambda b, f, s: f"({b['cp']}, {b['cr']}), ({f['cp']}, {f['cr']}), ({s['cp']}, {s['cr']})",
-        "3 feet as points of the (C_p, C_r) plane",
+        PAPER["feet"],
         "our presets on the trained range [-2.4, 2.4]^2",
     ),
     Row(
@@ -83,7 +92,7 @@ ROWS: tuple[Row, ...] = (
         lambda c: "; ".join(
             f"{foot}: " + ", ".join(f"{v:.3f}" for v in row.values()) for foot, row in c.items()
         ),
-        "ball -> hollow, flat -> flat, soft -> bump",
+        PAPER["fig4"],
         "rows: foot evaluated; columns: choice of ball, flat, soft (diagonal is the minimum)",
     ),
     Row(
@@ -99,22 +108,22 @@ ROWS: tuple[Row, ...] = (
         lambda rc, rs, c, s, sf, w: (
             f"{rc} / {rs:.2f} -> {c} / {s:.2f} ({sf:.2f} over feasible classes), width {w:.1f}"
         ),
-        "256 / 0.69 -> 17 / 0.90, width 14.5",
+        PAPER["table1"],
         "70 % of our label cells are infeasible, which caps eq. 10 over all classes",
     ),
     Row(
         "Network parameters",
         ("04_training.network.parameters",),
         lambda n: f"{n:,}",
-        "2,067,934",
+        PAPER["parameters"],
         "same architecture",
     ),
     Row(
         "Training (Fig. 7): epochs, best validation accuracy",
         ("04_training.training.epochs_run", "04_training.training.best_val_accuracy"),
         lambda e, a: f"{e} epochs, {a:.3f}",
-        "up to 400 epochs, early stopping",
-        "CPU budget of the default profile (environment.md)",
+        PAPER["training"],
+        "CPU budget of the default profile (docs/deviations.md)",
     ),
     Row(
         "Test set: accuracy, RMSE (eq. 13), within one class, mIoU",
@@ -125,63 +134,63 @@ ROWS: tuple[Row, ...] = (
             "05_rmse_heatmap.network.test.miou",
         ),
         lambda a, r, w, m: f"{a:.3f}, {r:.3f}, {w:.3f}, {m:.3f}",
-        "released model on its test set: 0.892, 0.591, 0.988, 0.746",
+        PAPER["test"],
         "the released numbers recomputed from the authors' confusion matrix",
     ),
     Row(
         "Fig. 8: worst RMSE, trained and unseen feet",
         ("05_rmse_heatmap.network.worst_trained_rmse", "05_rmse_heatmap.network.worst_unseen_rmse"),
         lambda t, u: f"{t:.3f} trained, {u:.3f} unseen",
-        "RMSE < 1 class over the design space",
+        PAPER["fig8"],
         "unseen feet are as good as trained ones; the level is set by the training budget",
     ),
     Row(
         "Inference latency, batch 1 (one 40 x 40 map)",
         ("05_rmse_heatmap.latency_ms.cnn_batch1",),
         lambda v: f"{v:.2f} ms",
-        "8.5 ms for 1,600 candidates (onboard)",
+        PAPER["latency_cnn"],
         "this 2-core CPU, frozen TorchScript",
     ),
     Row(
         "Baseline latency",
         ("05_rmse_heatmap.latency_ms.baseline",),
         lambda v: f"{v:.2f} ms per whole map (vectorised)",
-        "0.5-2.5 ms per candidate",
+        PAPER["latency_baseline"],
         "ours evaluates every candidate of the map at once",
     ),
     Row(
         "Ball feet on the platform, ours (CNN): max abs. pitch, roll [deg]",
         (_platform("ball", "cnn"),),
         _pitch_roll,
-        "3.98, 4.67",
+        PAPER["platform_ball_cnn"],
         "PyBullet, procedural platform, mean [95 % interval] over seeds",
     ),
     Row(
         "Ball feet on the platform, baseline: max abs. pitch, roll [deg]",
         (_platform("ball", "baseline"),),
         _pitch_roll,
-        "6.16, 6.36",
+        PAPER["platform_ball_baseline"],
         "",
     ),
     Row(
         "Soft feet on the platform, ours (CNN): max abs. pitch, roll [deg]",
         (_platform("soft", "cnn"),),
         _pitch_roll,
-        "4.28, 3.97",
+        PAPER["platform_soft_cnn"],
         "",
     ),
     Row(
         "Soft feet on the platform, baseline: max abs. pitch, roll [deg]",
         (_platform("soft", "baseline"),),
         _pitch_roll,
-        "5.40, 7.34 (got stuck)",
+        PAPER["platform_soft_baseline"],
         "",
     ),
     Row(
         "Speed, ours (CNN) vs baseline, ball feet [m/s]",
         (_platform("ball", "cnn"), _platform("ball", "baseline")),
         lambda o, b: f"{_ci(o, 'mean_speed_mps', 4)} vs {_ci(b, 'mean_speed_mps', 4)}",
-        "0.0197 vs 0.0288 (0.4 m/s reference)",
+        PAPER["speed"],
         "our reference speed sets a 0.05 m/s crawl",
     ),
     Row(
@@ -196,7 +205,7 @@ ROWS: tuple[Row, ...] = (
             f"{bo['stuck'] + so['stuck']} of {bo['runs'] + so['runs']} vs "
             f"{bb['stuck'] + sb['stuck']} of {bb['runs'] + sb['runs']}"
         ),
-        "0 vs 1 (soft feet)",
+        PAPER["stuck"],
         "stuck: under 2 cm of progress in 8 steps",
     ),
 )
@@ -213,7 +222,8 @@ def render_results(results: dict[str, Any]) -> str:
         f"# Results: `{results.get('profile', '?')}` profile against the paper",
         "",
         "Generated by `python -m replicate.pipeline` from `results.json`; every value is",
-        "regenerated by `make reproduce`. Paper values from design.md / paper.md.",
+        "regenerated by `make reproduce`. Paper values from `replicate.paper`, each cited there",
+        "to the paper's section, table or figure.",
         "",
         "| result | ours | paper | difference, in a word |",
         "| --- | --- | --- | --- |",
@@ -231,8 +241,262 @@ def render_results(results: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+README = "README.md"
+#: The README's generated block lies between these two lines (:func:`refresh_readme`).
+README_BEGIN = "<!-- results:begin (generated from figures/default/results.json; do not edit) -->"
+README_END = "<!-- results:end -->"
+#: The only profile whose numbers the README quotes (its figures are the committed ones).
+README_PROFILE = "default"
+
+_FEET = ("ball", "flat", "soft")
+_PLANNERS = {"cnn": "ours (CNN)", "oracle": "exact oracle", "baseline": "baseline"}
+
+
+def _cells(render: Callable[[], list[str]], width: int) -> list[str]:
+    """``render()``'s cells, or "not run" in every cell when a key it reads is absent."""
+    try:
+        return render()
+    except KeyError:
+        return ["not run"] * width
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    return [
+        "| " + " | ".join(header) + " |",
+        "| " + " | ".join("---" for _ in header) + " |",
+        *("| " + " | ".join(row) + " |" for row in rows),
+    ]
+
+
+def _crossed(row: dict[str, Any]) -> str:
+    crossed = row["runs"] - row["stuck"] - row["falls"]
+    notes = [f"{row[k]} {w}" for k, w in (("stuck", "stuck"), ("falls", "fell")) if row[k]]
+    return f"{crossed} of {row['runs']}" + (f" ({', '.join(notes)})" if notes else "")
+
+
+def render_readme_summary(results: dict[str, Any]) -> str:
+    """The README's numbers (the block between :data:`README_BEGIN` and :data:`README_END`),
+    rendered from merged results; the paper's from :mod:`replicate.paper`. A value whose notebook
+    has not run shows "not run"."""
+    r = results
+
+    def get(key: str) -> Any:
+        return lookup(r, key)
+
+    reb, net = "03_rebalancing.rebalancing", "05_rmse_heatmap.network"
+    distance = "06_platform_runs.platform.distance_m"
+    cells = DATASET["feet"] * DATASET["maps_per_foot"] * DATASET["patch_cells"] ** 2
+    t1 = TABLE_I
+    lines = [
+        f"Generated from [`results.json`](figures/{README_PROFILE}/results.json) of the committed "
+        f"`{README_PROFILE}` run by `replicate.results` (every `make reproduce` refreshes it); the "
+        "paper's numbers come from `replicate.paper`. Every row against the paper: "
+        f"[results.md](figures/{README_PROFILE}/results.md).",
+        "",
+        "**Labels, rebalancing, training** (Table I, Table II)",
+        "",
+    ]
+    rows = [
+        [
+            "SEI (eq. 10) over all classes, raw -> rebalanced",
+            *_cells(lambda: [f"{get(reb + '.raw_sei'):.2f} -> {get(reb + '.sei'):.2f}"], 1),
+            f"{t1['raw']['sei']:.2f} -> {t1['preprocessed']['sei']:.2f}",
+        ],
+        [
+            "SEI over the feasible classes, raw -> rebalanced",
+            *_cells(
+                lambda: [
+                    f"{get(reb + '.raw_sei_feasible'):.2f} -> {get(reb + '.sei_feasible'):.2f}"
+                ],
+                1,
+            ),
+            "not reported",
+        ],
+        [
+            "classes, mean bin width [levels]",
+            *_cells(lambda: [f"{get(reb + '.classes')}, {get(reb + '.mean_bin_width'):.1f}"], 1),
+            f"{t1['preprocessed']['classes']}, {t1['preprocessed']['mean_bin_width']}",
+        ],
+        [
+            "infeasible share of the label cells",
+            *_cells(lambda: [f"{get('02_dataset_synthesis.dataset.infeasible_fraction'):.0%}"], 1),
+            f"{FIG6_MAX_COST_SAMPLES / cells:.0%} (Fig. 6's caption)",
+        ],
+        [
+            "network parameters",
+            *_cells(lambda: [f"{get('04_training.network.parameters'):,}"], 1),
+            PAPER["parameters"],
+        ],
+        [
+            "training: epochs over the training maps",
+            *_cells(
+                lambda: [
+                    f"{get('04_training.training.epochs_run')} over "
+                    f"{get('02_dataset_synthesis.dataset.rows.train'):,} "
+                    f"(on {get('04_training.training.device')})"
+                ],
+                1,
+            ),
+            f"{TRAINING['epochs_run']} (dataset: {DATASET['feet']} feet x "
+            f"{DATASET['maps_per_foot']:,} maps)",
+        ],
+    ]
+    lines += _table(["", "ours", "paper"], rows)
+
+    def metrics(key: str) -> list[str]:
+        m = get(key)
+        return [
+            f"{m['accuracy']:.3f}",
+            f"{m['rmse']:.2f}",
+            f"{m['within_one']:.3f}",
+            f"{m['miou']:.3f}",
+        ]
+
+    lines += ["", "**Test metrics** (eq. 13; RMSE in classes)", ""]
+    lines += _table(
+        ["test split", "accuracy", "RMSE", "within one class", "mean IoU"],
+        [
+            ["ours, trained feet", *_cells(lambda: metrics(net + ".test"), 4)],
+            ["ours, the 12 unseen feet", *_cells(lambda: metrics(net + ".unseen"), 4)],
+            [
+                "authors' released model (their data)",
+                *_cells(lambda: metrics(net + ".released"), 4),
+            ],
+        ],
+    )
+
+    def regret(foot: str) -> list[str]:
+        row = get(f"{net}.regret.{foot}")
+        return [
+            f"{row['median regret [levels]']:.2f}",
+            f"{row['mean regret [levels]']:.2f}",
+            f"{row['median distance [m]'] * 100:.0f} cm",
+        ]
+
+    lines += [
+        "",
+        "**Foothold regret** (analytic cost at the network's choice minus the optimum, "
+        "on the 0-255 label scale)",
+        "",
+    ]
+    lines += _table(
+        ["feet", "median [levels]", "mean [levels]", "median distance to the optimum"],
+        [[foot, *_cells(lambda f=foot: regret(f), 3)] for foot in _FEET],
+    )
+
+    lines += [
+        "",
+        "**Planners offline** (Fig. 9, Sec. VII-C): mean analytic `J_e` at each "
+        "planner's choice (lower fits the foot better), median latency per 40 x 40 map",
+        "",
+    ]
+    offline_rows = [
+        [
+            foot,
+            *_cells(
+                lambda f=foot: [
+                    f"{get(f'05_rmse_heatmap.offline.{p}.{f}.J_e_mean'):.3f}" for p in _PLANNERS
+                ],
+                3,
+            ),
+        ]
+        for foot in _FEET
+    ]
+    paper_latency = {
+        "cnn": f"{LATENCY_MS['cnn_per_map']} ms onboard",
+        "oracle": "not in the paper",
+        "baseline": "{}-{} ms per candidate".format(*LATENCY_MS["baseline_per_candidate"]),
+    }
+    latency_key = {"cnn": "cnn_batch1", "oracle": "oracle", "baseline": "baseline"}
+    offline_rows.append(
+        [
+            "latency [ms]",
+            *_cells(
+                lambda: [
+                    f"{get(f'05_rmse_heatmap.latency_ms.{latency_key[p]}'):.1f}" for p in _PLANNERS
+                ],
+                3,
+            ),
+        ]
+    )
+    offline_rows.append(["paper latency", *(paper_latency[p] for p in _PLANNERS)])
+    lines += _table(["", *_PLANNERS.values()], offline_rows)
+
+    lines += [
+        "",
+        "**Platform runs** (Sec. VI, in PyBullet): runs, one per seed, that crossed the whole "
+        f"distance ({_cells(lambda: [f'{get(distance)} m'], 1)[0]})",
+        "",
+    ]
+    lines += _table(
+        ["feet", *_PLANNERS.values()],
+        [
+            [foot, *_cells(lambda f=foot: [_crossed(get(_platform(f, p))) for p in _PLANNERS], 3)]
+            for foot in _FEET
+        ],
+    )
+
+    def first_metre(foot: str, planner: str) -> str:
+        row = get(_platform(foot, planner))
+        return f"{row['max_abs_roll_deg_1m']:.1f}, {row['max_abs_pitch_deg_1m']:.1f}"
+
+    lines += [
+        "",
+        "Max |roll|, |pitch| [deg] over the first metre, where every run "
+        "compares like for like (mean over seeds; intervals in results.md):",
+        "",
+    ]
+    lines += _table(
+        ["feet", "ours (CNN)", "baseline", "paper: ours", "paper: baseline"],
+        [
+            [
+                foot,
+                *_cells(lambda f=foot: [first_metre(f, "cnn"), first_metre(f, "baseline")], 2),
+                f"{PLATFORM[foot]['ours']['roll']:.2f}, {PLATFORM[foot]['ours']['pitch']:.2f}",
+                f"{PLATFORM[foot]['baseline']['roll']:.2f}, "
+                f"{PLATFORM[foot]['baseline']['pitch']:.2f}",
+            ]
+            for foot in ("ball", "soft")
+        ],
+    )
+    return "\n".join(lines) + "\n"
+
+
+def readme_block(text: str) -> str:
+    """The text between the README's markers; ``ValueError`` if they are missing."""
+    try:
+        start = text.index(README_BEGIN) + len(README_BEGIN)
+        end = text.index(README_END, start)
+    except ValueError:
+        raise ValueError(f"README lacks the lines {README_BEGIN!r} ... {README_END!r}") from None
+    return text[start:end].strip("\n") + "\n"
+
+
+def refresh_readme(results: dict[str, Any], readme: Path) -> bool:
+    """Rewrite the README's generated block from ``results``; only the block changes. Returns
+    whether the file changed (False, too, when it has no markers: nothing to refresh)."""
+    if not readme.is_file():
+        return False
+    text = readme.read_text()
+    try:
+        old = readme_block(text)
+    except ValueError:
+        return False
+    new = render_readme_summary(results)
+    if new == old:
+        return False
+    start = text.index(README_BEGIN) + len(README_BEGIN)
+    end = text.index(README_END, start)
+    atomic_write_bytes(readme, (text[:start] + "\n" + new + text[end:]).encode())
+    return True
+
+
 def write_results_md(profile_name: str, root: Path | None = None) -> Path:
-    """Render ``figures/<profile>/results.md`` from its ``results.json``."""
+    """Render ``figures/<profile>/results.md`` from its ``results.json``; for the ``default``
+    profile also refresh the README's generated block (:func:`refresh_readme`)."""
     folder = figures_dir(profile_name, root)
     results = read_json(folder / "results.json")
-    return atomic_write_bytes(folder / RESULTS_MD, render_results(results).encode())
+    path = atomic_write_bytes(folder / RESULTS_MD, render_results(results).encode())
+    if profile_name == README_PROFILE:
+        refresh_readme(results, (root or project_root()) / README)
+    return path

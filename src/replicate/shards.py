@@ -18,11 +18,12 @@ from typing import Any
 
 import numpy as np
 
+from replicate.labels import INFEASIBLE, LEVELS, LabelSpec
 from replicate.storage import read_json
 
 ARRAYS = ("inputs", "feet", "labels", "patch_id", "split")
+DTYPES = {"inputs": "float16", "feet": "float32", "labels": "uint8", "patch_id": "int32"}
 SPLITS = ("train", "val", "test", "unseen")
-INFEASIBLE = 255  # label of an infeasible cell
 
 
 class CorruptShard(RuntimeError):
@@ -63,9 +64,25 @@ def write_shard(folder: Path, name: str, arrays: dict[str, np.ndarray]) -> str:
     return digest
 
 
-def recorded_digest(folder: Path) -> str:
-    """The SHA-256 a shard recorded when it was written."""
-    return json.loads((folder / "sha256.json").read_text())["shard"]
+def recorded_digest(folder: Path, profile: str | None = None) -> str:
+    """The SHA-256 a shard recorded when it was written (its ``sha256.json``); a missing or
+    unreadable record raises :class:`CorruptShard` naming the shard (and, given the profile, the
+    command that rebuilds it)."""
+    path = Path(folder) / "sha256.json"
+    try:
+        digest = json.loads(path.read_text())["shard"]
+        if not isinstance(digest, str) or len(digest) != 64:
+            raise ValueError(f"not a SHA-256: {digest!r}")
+        return digest
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise CorruptShard(
+            f"shard {Path(folder).name}: its checksum record {path} is missing or invalid "
+            f"({type(err).__name__}: {err}){_rebuild_hint(profile, Path(folder).name)}"
+        ) from None
+
+
+def _rebuild_hint(profile: str | None, name: str) -> str:
+    return f"; rebuild it with: {rebuild_command(profile, name)}" if profile else ""
 
 
 def digest_on_disk(folder: Path) -> str:
@@ -84,28 +101,79 @@ def verify_shard(out_dir: Path, name: str, recorded: str, profile: str) -> None:
         actual = digest_on_disk(folder)
     except FileNotFoundError as err:
         actual = f"missing file {Path(err.filename).name}"
-    if actual != recorded:
+    if actual == recorded:
+        return
+    try:
+        own = recorded_digest(folder)
+    except CorruptShard:
+        own = None
+    if own == actual:  # the shard is whole; the record it was compared with is not
         raise CorruptShard(
-            f"shard {name} in {out_dir} does not match its SHA-256 (recorded {recorded[:12]}..., "
-            f"found {actual[:24]}...); rebuild it with: {rebuild_command(profile, name)}"
+            f"{out_dir / 'metadata.json'} records SHA-256 {recorded[:12]}... for shard {name}, but "
+            f"the shard's files match their own sha256.json ({actual[:12]}...): metadata.json is "
+            f"damaged, not the shard; rewrite it with: "
+            f"python -m replicate.dataset --profile {profile}"
         )
+    raise CorruptShard(
+        f"shard {name} in {out_dir} does not match its SHA-256 (recorded {recorded[:12]}..., "
+        f"found {actual[:24]}...); rebuild it with: {rebuild_command(profile, name)}"
+    )
 
 
 class ShardArrays:
     """Memory-mapped arrays of an ordered list of shards, addressed by global row."""
 
-    def __init__(self, out_dir: str | Path, names: Sequence[str]) -> None:
+    def __init__(
+        self, out_dir: str | Path, names: Sequence[str], profile: str | None = None
+    ) -> None:
         self.out_dir = Path(out_dir)
         self.names = list(names)
-        self._arrays = [
-            {
-                key: np.load(self.out_dir / "shards" / name / f"{key}.npy", mmap_mode="r")
-                for key in ARRAYS
-            }
-            for name in self.names
-        ]
+        self.profile = profile
+        self._arrays = [self._open(name) for name in self.names]
         sizes = np.array([len(a["labels"]) for a in self._arrays], dtype=np.int64)
         self._offsets = np.concatenate([[0], np.cumsum(sizes)])
+
+    def _open(self, name: str) -> dict[str, np.ndarray]:
+        """The memory maps of one shard; :class:`CorruptShard` naming it if a file is missing,
+        truncated, of the wrong dtype or of a length that disagrees with the others."""
+        folder = self.out_dir / "shards" / name
+        arrays = {}
+        for key in ARRAYS:
+            path = folder / f"{key}.npy"
+            try:
+                arrays[key] = np.load(path, mmap_mode="r", allow_pickle=False)
+            except (OSError, ValueError, EOFError) as err:
+                raise CorruptShard(
+                    f"shard {name}: {path.name} cannot be read ({type(err).__name__}: {err})"
+                    f"{_rebuild_hint(self.profile, name)}"
+                ) from None
+        lengths = {key: len(a) for key, a in arrays.items()}
+        dtypes_ok = all(arrays[key].dtype == np.dtype(d) for key, d in DTYPES.items())
+        if len(set(lengths.values())) != 1 or not dtypes_ok:
+            found = {k: f"{len(a)} x {a.dtype}" for k, a in arrays.items()}
+            raise CorruptShard(
+                f"shard {name}: its arrays disagree in length or dtype ({found})"
+                f"{_rebuild_hint(self.profile, name)}"
+            )
+        return arrays
+
+    def check_inputs(self, split: str | None = None) -> tuple[float, float]:
+        """Raise :class:`CorruptShard` naming the first shard with a non-finite height or foot;
+        returns the ``(min, max)`` height [m] over the rows of ``split`` (all rows: None)."""
+        lo, hi = np.inf, -np.inf
+        for k, (name, a) in enumerate(zip(self.names, self._arrays, strict=True)):
+            inputs = np.asarray(a["inputs"])
+            bad = ~np.isfinite(inputs).all(axis=(1, 2)) | ~np.isfinite(np.asarray(a["feet"])).all(1)
+            if bad.any():
+                raise CorruptShard(
+                    f"shard {name}: {int(bad.sum())} rows hold non-finite heights or feet (first: "
+                    f"row {int(np.argmax(bad))}){_rebuild_hint(self.profile, name)}"
+                )
+            keep = self._select(k, split, None)
+            if keep.any():
+                lo = min(lo, float(inputs[keep].min()))
+                hi = max(hi, float(inputs[keep].max()))
+        return lo, hi
 
     def __len__(self) -> int:
         return int(self._offsets[-1])
@@ -173,10 +241,10 @@ class ShardArrays:
     ) -> np.ndarray:
         """Counts of each of the 256 label levels, ``(256,)`` int64, over the rows of a split
         and/or a foot ``(C_p, C_r)`` (all rows by default)."""
-        counts = np.zeros(256, dtype=np.int64)
+        counts = np.zeros(LEVELS, dtype=np.int64)
         for k, a in enumerate(self._arrays):
             keep = self._select(k, split, foot)
-            counts += np.bincount(np.asarray(a["labels"][keep]).ravel(), minlength=256)
+            counts += np.bincount(np.asarray(a["labels"][keep]).ravel(), minlength=LEVELS)
         return counts
 
     def infeasible_fraction(
@@ -231,4 +299,9 @@ class Dataset(ShardArrays):
                 )
             if verify:
                 verify_shard(out_dir, name, digests[name], profile)
-        super().__init__(out_dir, names)
+        super().__init__(out_dir, names, profile)
+
+    @property
+    def label_spec(self) -> LabelSpec:
+        """What the labels quantise (eq. 9's spec, :mod:`replicate.labels`)."""
+        return LabelSpec.from_dict(self.metadata["label_spec"])

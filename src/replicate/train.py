@@ -28,14 +28,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import io
 import math
 import os
-import pickle
 import sys
 import time
-import zipfile
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -43,59 +40,45 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from replicate.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint
 from replicate.model import FootholdNet
 from replicate.profiles import Profile, get_profile
-from replicate.rebalance import ClassTable
+from replicate.rebalance import ClassTable, read_classes
 from replicate.shards import Dataset
-from replicate.storage import atomic_write, atomic_write_bytes, package_versions, read_json
+from replicate.storage import atomic_write, package_versions
 
-CHECKPOINT_FORMAT = "replicate.FootholdNet/2"  # 2: cost_weights (eq. 9 weights, margin)
 HISTORY_FIELDS = ("epoch", "train_loss", "val_loss", "val_accuracy", "lr", "seconds")
-
-
-class CheckpointError(ValueError):
-    """A checkpoint file is truncated, foreign or of another format."""
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Training settings (units in comments); built from a profile."""
+    """Training settings, named as the :class:`~replicate.profiles.Profile`'s fields (units and
+    reasons there); built from a profile by :meth:`from_profile`."""
 
     seed: int = 0
-    epochs: int = 4
+    train_epochs: int = 4
     batch_size: int = 32
     learning_rate: float = 1e-3
     weight_decay: float = 1e-4
     lr_schedule: str = "cosine"  # or "constant"
-    patience: int = 5  # [epochs] early stopping on the validation loss
-    minutes: float = 22.0  # [min] wall-time budget, 0 = none
-    rows_per_epoch: int = 0  # 0 = the whole training split
-    ordinal: bool = True
+    early_stopping_patience: int = 5  # [epochs] on the validation loss
+    train_minutes: float = 22.0  # [min] wall-time budget, 0 = none
+    train_rows_per_epoch: int = 0  # 0 = the whole training split
+    ordinal_loss: bool = True
     dropout: float = 0.3
 
     @classmethod
     def from_profile(cls, profile: str | Profile) -> TrainConfig:
         p = get_profile(profile) if isinstance(profile, str) else profile
-        return cls(
-            seed=p.seed,
-            epochs=p.train_epochs,
-            batch_size=p.batch_size,
-            learning_rate=p.learning_rate,
-            weight_decay=p.weight_decay,
-            lr_schedule=p.lr_schedule,
-            patience=p.early_stopping_patience,
-            minutes=p.train_minutes,
-            rows_per_epoch=p.train_rows_per_epoch,
-            ordinal=p.ordinal_loss,
-        )
+        return cls(**{f.name: getattr(p, f.name) for f in fields(cls)})
 
     def __post_init__(self) -> None:
         if self.lr_schedule not in ("cosine", "constant"):
             raise ValueError(
                 f"lr_schedule must be 'cosine' or 'constant', got {self.lr_schedule!r}"
             )
-        if self.epochs < 1 or self.batch_size < 1:
-            raise ValueError("epochs and batch_size must be >= 1")
+        if self.train_epochs < 1 or self.batch_size < 1:
+            raise ValueError("train_epochs and batch_size must be >= 1")
 
 
 def default_device() -> torch.device:
@@ -177,54 +160,12 @@ def evaluate_loss(
     return num / max(den, 1e-12), correct / max(total, 1)
 
 
-# ----------------------------------------------------------------------------- checkpoints
-def _plain(value: Any) -> Any:
-    """NumPy scalars to Python numbers, recursively (``weights_only`` loading accepts no NumPy)."""
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return type(value)(_plain(v) for v in value)
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def save_checkpoint(path: Path, payload: dict[str, Any]) -> Path:
-    """Write a checkpoint atomically (plain tensors and Python values only)."""
-    buffer = io.BytesIO()
-    torch.save(_plain(payload), buffer)
-    return atomic_write_bytes(path, buffer.getvalue())
-
-
-def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dict[str, Any]:
-    """Read a checkpoint with ``weights_only=True``; a truncated or foreign file raises
-    :class:`CheckpointError` (never executes pickled code)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        payload = torch.load(path, map_location=device, weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, OSError) as err:
-        raise CheckpointError(
-            f"{path} is not a readable checkpoint (truncated or foreign): {err}"
-        ) from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise CheckpointError(f"{path} is not a {CHECKPOINT_FORMAT} checkpoint")
-    return payload
-
-
-def model_from_checkpoint(payload: dict[str, Any]) -> FootholdNet:
-    """The network of a checkpoint, in eval mode."""
-    model = FootholdNet(**payload["model_config"])
-    model.load_state_dict(payload["model_state"])
-    return model.eval()
-
-
 def _scheduler(optimizer: torch.optim.Optimizer, config: TrainConfig):
+    n = config.train_epochs
     if config.lr_schedule == "cosine":
         return torch.optim.lr_scheduler.LambdaLR(
             optimizer,
-            lambda e: 0.5 * (1 + math.cos(math.pi * min(e, config.epochs) / config.epochs)),
+            lambda e: 0.5 * (1 + math.cos(math.pi * min(e, n) / n)),
         )
     return torch.optim.lr_scheduler.LambdaLR(optimizer, lambda e: 1.0)
 
@@ -240,6 +181,124 @@ def _write_history(path: Path, history: list[dict[str, float]]) -> None:
 
 
 # ----------------------------------------------------------------------------- training
+def stop_reason(epoch: int, stale: int, elapsed_s: float, config: TrainConfig) -> str | None:
+    """Why training ends after (0-based) ``epoch``, or ``None`` to go on: the epoch budget
+    (``"epochs"``), ``early_stopping_patience`` epochs without a better validation loss
+    (``"early stopping"``), or the wall-time budget (``"time budget"``, when
+    ``train_minutes`` > 0)."""
+    if epoch + 1 >= config.train_epochs:
+        return "epochs"
+    if stale >= config.early_stopping_patience:
+        return "early stopping"
+    if config.train_minutes > 0 and elapsed_s >= 60 * config.train_minutes:
+        return "time budget"
+    return None
+
+
+@dataclass
+class _Run:
+    """The mutable state of a training run (what ``last.pt`` saves besides the weights)."""
+
+    history: list[dict[str, float]]
+    best: dict[str, float]  # {"epoch": 0-based epoch of the best validation loss, "val_loss"}
+    start_epoch: int = 0
+    finished: bool = False
+
+    @property
+    def elapsed(self) -> float:
+        return sum(h["seconds"] for h in self.history)
+
+    @property
+    def stale(self) -> int:
+        """Epochs since the best validation loss."""
+        return len(self.history) - 1 - self.best["epoch"] if self.history else 0
+
+
+def _resume(
+    path: Path,
+    identity: dict[str, Any],
+    model: FootholdNet,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    device: torch.device,
+) -> _Run:
+    """Load ``last.pt`` into the model, optimiser, scheduler and torch's RNG; its run state."""
+    state = load_checkpoint(path, device)
+    if {k: state.get(k) for k in identity} != identity:
+        raise ValueError(f"{path} is from another dataset or config; delete it to restart")
+    model.load_state_dict(state["model_state"])
+    optimizer.load_state_dict(state["optimizer"])
+    scheduler.load_state_dict(state["scheduler"])
+    torch.set_rng_state(state["rng"])
+    return _Run(state["history"], state["best"], state["epoch"] + 1, bool(state.get("finished")))
+
+
+def train_epoch(
+    net: torch.nn.Module,
+    batches: Batches,
+    order: np.ndarray,
+    optimizer: torch.optim.Optimizer,
+    weights: torch.Tensor,
+    config: TrainConfig,
+    device: torch.device,
+    bar=None,
+    epoch: int = 0,
+) -> float:
+    """One pass over the rows ``order`` in batches of ``config.batch_size``: eq. 11's loss,
+    AdamW steps. Returns the mean training loss per sample; a non-finite loss raises
+    ``FloatingPointError`` naming the (1-based) epoch and step."""
+    net.train()
+    total = 0.0
+    for step, start in enumerate(range(0, len(order), config.batch_size)):
+        x, f, y = batches.batch(order[start : start + config.batch_size], device)
+        optimizer.zero_grad(set_to_none=True)
+        loss = weighted_loss(net(x, f), y, weights, config.ordinal_loss)
+        if not torch.isfinite(loss):
+            raise FloatingPointError(
+                f"non-finite training loss ({float(loss.detach())}) at epoch {epoch + 1}, "
+                f"step {step + 1}: "
+                "training stopped; check the dataset (python -m replicate.dataset --verify) and "
+                "the learning rate"
+            )
+        loss.backward()
+        optimizer.step()
+        total += float(loss.detach()) * len(x)
+        if bar is not None:
+            bar.update()
+            bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
+    return total / len(order)
+
+
+def _epoch_order(batches: Batches, config: TrainConfig, epoch: int, rank: int, world: int):
+    order = batches.order(config.seed, epoch, config.train_rows_per_epoch)
+    if world > 1:  # every rank the same number of steps, on disjoint rows
+        order = order[rank : len(order) // world * world : world]
+    return order
+
+
+def checkpoint_payload(
+    base: dict[str, Any],
+    model: FootholdNet,
+    optimizer: torch.optim.Optimizer,
+    scheduler: torch.optim.lr_scheduler.LRScheduler,
+    epoch: int,
+    run: _Run,
+) -> dict[str, Any]:
+    """What ``best.pt`` and ``last.pt`` hold after ``epoch``: ``base`` (format, model config,
+    class table, label spec, versions, identity) plus the weights and the training state."""
+    return {
+        **base,
+        "model_state": model.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "scheduler": scheduler.state_dict(),
+        "rng": torch.get_rng_state(),
+        "epoch": epoch,
+        "history": run.history,
+        "best": run.best,
+        "finished": run.finished,
+    }
+
+
 def train(
     dataset_dir: str | Path,
     out_dir: str | Path,
@@ -265,14 +324,12 @@ def train(
     progress = progress and rank == 0
     dataset_dir, out_dir = Path(dataset_dir), Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    data = Dataset(dataset_dir)
-    classes = read_json(dataset_dir / "classes.json")
-    if classes.get("dataset_config_key") != data.metadata["config_key"]:
-        raise ValueError(
-            f"{dataset_dir}/classes.json belongs to another dataset: rerun notebook 03"
-        )
-    table = ClassTable.from_dict(classes)
-    weights = torch.tensor(classes["weights"], dtype=torch.float32, device=device)
+    # What training reads is checked first: every shard's SHA-256 (about 1 s per GB), then
+    # finite heights and feet; a damaged shard raises CorruptShard with its rebuild command.
+    data = Dataset(dataset_dir, verify=True)
+    height_range = data.check_inputs("train")
+    table, class_weights = read_classes(dataset_dir, data.metadata["config_key"])
+    weights = torch.tensor(class_weights, dtype=torch.float32, device=device)
     train_rows, val_rows = Batches(data, "train", table), Batches(data, "val", table)
     if not len(train_rows) or not len(val_rows):
         raise ValueError(f"{dataset_dir} has an empty train or validation split")
@@ -283,21 +340,12 @@ def train(
         model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
     )
     scheduler = _scheduler(optimizer, config)
-    history: list[dict[str, float]] = []
-    best = {"epoch": -1, "val_loss": math.inf}
-    start_epoch = 0
     last_path, best_path = out_dir / "last.pt", out_dir / "best.pt"
     identity = {"dataset_key": data.metadata["config_key"], "train_config": asdict(config)}
+    run = _Run([], {"epoch": -1, "val_loss": math.inf})
     if resume and last_path.exists():
-        state = load_checkpoint(last_path, device)
-        if {k: state.get(k) for k in identity} != identity:
-            raise ValueError(f"{last_path} is from another dataset or config; delete it to restart")
-        model.load_state_dict(state["model_state"])
-        optimizer.load_state_dict(state["optimizer"])
-        scheduler.load_state_dict(state["scheduler"])
-        torch.set_rng_state(state["rng"])
-        history, best, start_epoch = state["history"], state["best"], state["epoch"] + 1
-        if state.get("finished"):
+        run = _resume(last_path, identity, model, optimizer, scheduler, device)
+        if run.finished:
             _finish(started)
             return best_path
     net = model
@@ -305,94 +353,69 @@ def train(
         net = torch.nn.parallel.DistributedDataParallel(
             model, device_ids=[device.index] if device.type == "cuda" else None
         )
-
     base = {
         "format": CHECKPOINT_FORMAT,
         "model_config": model.config_dict(),
         "class_table": table.as_dict(),
-        "class_weights": classes["weights"],
-        "normalisers": data.metadata["normalisers"],
-        "cost_range": data.metadata["cost_range"],
-        "cost_weights": {
-            key: data.metadata["config"][key] for key in ("alpha_k", "alpha_e", "margin_scale")
-        },
+        "class_weights": class_weights.tolist(),
+        "label_spec": data.label_spec.as_dict(),
+        "height_range": list(height_range),  # [m] hip-relative heights of the training inputs
         "versions": package_versions(),
         **identity,
     }
-    elapsed = sum(h["seconds"] for h in history)
-    stale = start_epoch - 1 - best["epoch"]
-    finished = False
-    epoch = start_epoch
-    for epoch in range(start_epoch, config.epochs):
+    for epoch in range(run.start_epoch, config.train_epochs):
         t0 = time.perf_counter()
-        model.train()
-        order = train_rows.order(config.seed, epoch, config.rows_per_epoch)
-        if world > 1:  # every rank the same number of steps, on disjoint rows
-            order = order[rank : len(order) // world * world : world]
-        steps = range(0, len(order), config.batch_size)
+        order = _epoch_order(train_rows, config, epoch, rank, world)
         bar = tqdm(
-            steps, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress, leave=False
+            total=-(-len(order) // config.batch_size),
+            desc=f"epoch {epoch + 1}/{config.train_epochs}",
+            disable=not progress,
+            leave=False,
         )
-        total = 0.0
-        for start in bar:
-            x, f, y = train_rows.batch(order[start : start + config.batch_size], device)
-            optimizer.zero_grad(set_to_none=True)
-            loss = weighted_loss(net(x, f), y, weights, config.ordinal)
-            loss.backward()
-            optimizer.step()
-            total += float(loss.detach()) * len(x)
-            bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
+        train_loss = train_epoch(
+            net, train_rows, order, optimizer, weights, config, device, bar, epoch
+        )
+        bar.close()
         lr = optimizer.param_groups[0]["lr"]
         scheduler.step()
-        val_loss, val_acc = evaluate_loss(model, val_rows, weights, config.ordinal, device)
+        val_loss, val_acc = evaluate_loss(model, val_rows, weights, config.ordinal_loss, device)
+        if not math.isfinite(val_loss):
+            raise FloatingPointError(f"non-finite validation loss after epoch {epoch + 1}")
         seconds = time.perf_counter() - t0
-        elapsed += seconds
-        history.append(
+        run.history.append(
             {
                 "epoch": epoch + 1,
-                "train_loss": total / len(order),
+                "train_loss": train_loss,
                 "val_loss": val_loss,
                 "val_accuracy": val_acc,
                 "lr": lr,
                 "seconds": seconds,
             }
         )
-        improved = val_loss < best["val_loss"]
+        improved = val_loss < run.best["val_loss"]
         if improved:
-            best = {"epoch": epoch, "val_loss": val_loss}
-            stale = 0
-        else:
-            stale += 1
-        out_of_time = config.minutes > 0 and elapsed >= 60 * config.minutes
-        finished = epoch + 1 == config.epochs or stale >= config.patience or out_of_time
+            run.best = {"epoch": epoch, "val_loss": val_loss}
+        run.finished = stop_reason(epoch, run.stale, run.elapsed, config) is not None
         if world > 1:  # rank 0 decides (wall times differ between processes)
-            flag = torch.tensor([float(finished)], device=device)
+            flag = torch.tensor([float(run.finished)], device=device)
             torch.distributed.broadcast(flag, 0)
-            finished = bool(flag.item())
-        payload = {
-            **base,
-            "model_state": model.state_dict(),
-            "optimizer": optimizer.state_dict(),
-            "scheduler": scheduler.state_dict(),
-            "rng": torch.get_rng_state(),
-            "epoch": epoch,
-            "history": history,
-            "best": best,
-            "finished": finished,
-        }
+            run.finished = bool(flag.item())
         if rank == 0:
+            payload = checkpoint_payload(base, model, optimizer, scheduler, epoch, run)
             if improved:
                 save_checkpoint(best_path, payload)
             save_checkpoint(last_path, payload)
-            _write_history(out_dir / "history.csv", history)
+            _write_history(out_dir / "history.csv", run.history)
         if progress:
             print(
-                f"epoch {epoch + 1}: train {history[-1]['train_loss']:.4f}, val {val_loss:.4f}, "
+                f"epoch {epoch + 1}: train {train_loss:.4f}, val {val_loss:.4f}, "
                 f"val accuracy {val_acc:.3f}, {seconds:.0f} s"
             )
-        if finished or (stop_after_epochs and epoch + 1 - start_epoch >= stop_after_epochs):
+        if run.finished or (stop_after_epochs and epoch + 1 - run.start_epoch >= stop_after_epochs):
             break
     _finish(started)
+    if not best_path.is_file():
+        raise RuntimeError(f"training ended without writing {best_path}")
     return best_path
 
 

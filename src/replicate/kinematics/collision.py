@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from replicate.kinematics.model import LegKinematics, collision_model, leg_kinematics
+from replicate.maps import position_cells
 
 #: Largest spacing of collision points along a link [m].
 POINT_SPACING = 0.02
@@ -63,7 +64,7 @@ def _axis_points(placement, geometry) -> tuple[np.ndarray, float] | None:
     return centre + s[:, None] * axis, radius
 
 
-def _max_filters(heights: np.ndarray, radii: np.ndarray) -> list[np.ndarray]:
+def max_filters(heights: np.ndarray, radii: np.ndarray) -> list[np.ndarray]:
     """Max filters of ``heights`` over (2 r + 1)^2 windows for each ``r`` in ascending ``radii``
     (cells), edges repeated: one 3 x 3 step per extra cell, each two shifted maxima per axis."""
     out, current, done = [], heights, 0
@@ -119,9 +120,8 @@ def leg_terrain_collision(
     cells = np.ceil(points.radius / resolution - 1e-9).astype(int)
     filter_cells, filter_index = np.unique(cells, return_inverse=True)
     # One max-filtered terrain per distinct radius (in cells), stacked for a single lookup.
-    stack = np.stack(_max_filters(heights, filter_cells)).ravel()
+    stack = np.stack(max_filters(heights, filter_cells)).ravel()
     highest = float(stack.max())
-    offset = np.array([(sx - 1) / 2, (sy - 1) / 2]) - kin.hip[:2] / resolution
     hit = np.zeros(len(q), dtype=bool)
     for joint, (rotation, translation) in enumerate(kin.joint_frames(q)):
         lo, hi = points.slices[joint]
@@ -135,8 +135,7 @@ def leg_terrain_collision(
         if not len(n_idx):
             continue
         xy = np.einsum("pab,pb->pa", rotation[n_idx, :2, :], local[k_idx]) + translation[n_idx, :2]
-        i = np.clip(np.rint(xy[:, 0] / resolution + offset[0]), 0, sx - 1).astype(np.intp)
-        j = np.clip(np.rint(xy[:, 1] / resolution + offset[1]), 0, sy - 1).astype(np.intp)
+        i, j = position_cells(xy[:, 0], xy[:, 1], (sx, sy), resolution, tuple(kin.hip[:2]))
         terrain = stack[(filter_index[lo + k_idx] * sx + i) * sy + j]
         below = z[n_idx, k_idx] - radius[k_idx] < terrain
         hit[n_idx[below]] = True

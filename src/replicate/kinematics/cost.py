@@ -1,7 +1,7 @@
 """The kinematic term J_K of eq. 3 on a hip-centred elevation map.
 
 Each cell's foothold is ``(cell x, cell y, terrain height)`` in the hip frame (heights relative to
-the hip, design.md); the FOOT frame goes ``contact_offset`` (7.5 mm) above it, as with a vertical
+the hip, docs/conventions.md); the FOOT frame is ``contact_offset`` (7.5 mm) up, as for a vertical
 shank. Then
 
     J_K = inf                      outside the workspace (IK out of reach or limits), in collision
@@ -15,7 +15,7 @@ has about 11 cm). The paper's stated purpose of the term is to avoid non-feasibl
 acts only near the border, with a decay length twice the margin field's 1 cm voxels. A longer
 decay turns it into a pull towards the workspace centre: with 5 cm (our first choice) it outweighs
 the distance term at every step down, and the planners stopped at the first 2-4 cm step of the
-platform in 13 to 15 of 15 walks (environment.md, deviation 10).
+platform in 13 to 15 of 15 walks (docs/deviations.md, "Kinematic cost").
 """
 
 from __future__ import annotations
@@ -26,11 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from replicate.foot import _check_resolution
 from replicate.kinematics.collision import leg_terrain_collision, under_body
 from replicate.kinematics.model import check_leg, leg_kinematics
 from replicate.kinematics.workspace import workspace_grid
-from replicate.maps import check_elevation, grid
+from replicate.maps import check_elevation, check_resolution, grid
 
 MARGIN_SCALE = 0.02  # [m] length over which the kinematic cost decays
 
@@ -85,7 +84,7 @@ def kinematic_terms(
 ) -> KinematicTerms:
     """Workspace margin, reachability and collisions of every cell's foothold (eqs. 3, 4)."""
     kin = leg_kinematics(check_leg(leg))
-    resolution = _check_resolution(resolution)
+    resolution = check_resolution(resolution)
     elevation = check_elevation(elevation)
     shape = elevation.shape
     x, y = grid(shape, resolution)

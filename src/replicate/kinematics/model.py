@@ -7,7 +7,7 @@ joint placements (for the vectorised chain), the foot sphere, the collision geom
 
 Frames: positions are in the base frame (x forward, y left, z up). A leg's *hip* is its HAA joint
 origin (the ``<LEG>_HIP`` frame), ``(+-0.2999, +-0.104, 0)``; hip-centred maps are centred on it
-(design.md). Each joint of a leg rotates about its own x axis; at zero HAA the HFE and KFE axes
+(docs/conventions.md). Each joint of a leg turns about its own x axis; at zero HAA, HFE and KFE axes
 are the base's +-y, so a leg is an HAA roll followed by a planar two-link chain, which
 :meth:`LegKinematics.inverse` solves in closed form.
 
@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from replicate.maps import MIRROR  # the mirror is map geometry; re-exported here
+
 LEGS = ("LF", "RF", "LH", "RH")
 JOINTS = ("HAA", "HFE", "KFE")
 URDF_SUFFIX = "anymal_c_simple_description/urdf/anymal.urdf"
@@ -41,9 +43,6 @@ URDF_SUFFIX = "anymal_c_simple_description/urdf/anymal.urdf"
 #: Chosen HFE/KFE limits of the front legs [rad] (module docstring); hind legs are mirrored.
 FRONT_HFE_LIMITS = (-1.2, 1.4)
 FRONT_KFE_LIMITS = (-2.4, 0.0)
-
-#: Sign flips that map a leg onto LF: (x, y) mirror of positions about the hip.
-MIRROR = {"LF": (1, 1), "RF": (1, -1), "LH": (-1, 1), "RH": (-1, -1)}
 
 
 def anymal_c_urdf() -> Path:
@@ -208,6 +207,12 @@ class LegKinematics:
         """The hip (HAA joint origin) in the base frame, ``(3,)``."""
         return self._chain.translations[0].copy()
 
+    @property
+    def link_offsets(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The leg's link vectors at zero joint angles in the base frame, each ``(3,)`` [m]:
+        HAA -> HFE, HFE -> KFE and KFE -> FOOT (what the closed-form IK is built from)."""
+        return self._a.copy(), self._b.copy(), self._c.copy()
+
     @functools.cached_property
     def max_reach(self) -> float:
         """An upper bound on the FOOT frame's distance from the hip over the joint limits [m].
@@ -367,7 +372,7 @@ class LegKinematics:
 
     # ----------------------------------------------------------------------------- mirroring
     def to_reference(self, p_hip: np.ndarray) -> np.ndarray:
-        """Mirror hip-frame positions of this leg onto the LF leg's hip frame (design.md)."""
+        """Mirror hip-frame positions of this leg onto LF's hip frame (docs/conventions.md)."""
         mx, my = MIRROR[self.leg]
         return p_hip * np.array([mx, my, 1.0])
 

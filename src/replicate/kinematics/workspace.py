@@ -17,7 +17,7 @@ The paper fits Gaussian mixtures to the constrained regions; we compute the dist
 
 Other legs use the LF grid on mirrored positions (ANYmal C is mirror-symmetric; a test checks the
 FK symmetry to 1e-12). The grid is cached under ``data/cache/`` keyed by a hash of the URDF, the
-limits and these parameters.
+limits and these parameters; a damaged cache file is rebuilt with a warning (``workspace_grid``).
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import functools
 import hashlib
 import io
 import json
-import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -141,26 +140,60 @@ def _save(grid: WorkspaceGrid, path: Path) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
-def _load(path: Path) -> WorkspaceGrid:
-    with np.load(path, allow_pickle=False) as data:
-        grid = WorkspaceGrid(sdf=data["sdf"], origin=data["origin"], voxel=float(data["voxel"]))
-    if grid.sdf.ndim != 3 or grid.origin.shape != (3,) or not math.isfinite(grid.voxel):
-        raise ValueError(f"{path} does not hold a workspace grid")
-    return grid
+_KEYS = frozenset({"sdf", "origin", "voxel"})
+
+
+def _load(path: Path, voxel: float) -> WorkspaceGrid:
+    """Read and check a cached grid: ``ValueError`` saying what is wrong when it is not the grid
+    :func:`_save` writes for ``voxel`` (the zip's CRC-32 catches altered bytes of the arrays)."""
+    data = np.load(path, allow_pickle=False)
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise ValueError(f"expected an .npz archive, found a {type(data).__name__}")
+    with data:
+        if set(data.files) != _KEYS:
+            raise ValueError(f"expected the arrays {sorted(_KEYS)}, found {sorted(data.files)}")
+        sdf, origin, size = data["sdf"], data["origin"], data["voxel"]
+    if sdf.dtype != np.float32 or sdf.ndim != 3 or min(sdf.shape) < 2:
+        raise ValueError(f"sdf must be a 3-D float32 array, got {sdf.dtype} {sdf.shape}")
+    if origin.dtype != np.float64 or origin.shape != (3,) or not np.isfinite(origin).all():
+        raise ValueError(f"origin must be 3 finite float64 values, got {origin.dtype} {origin}")
+    if size.shape != () or not np.issubdtype(size.dtype, np.floating) or float(size) != voxel:
+        raise ValueError(f"voxel must be the scalar {voxel}, got {size.dtype} {size}")
+    if not np.isfinite(sdf).all():
+        raise ValueError("sdf holds non-finite values")
+    return WorkspaceGrid(sdf=sdf, origin=origin, voxel=float(size))
 
 
 @functools.lru_cache(maxsize=2)
 def workspace_grid(voxel: float = VOXEL, cache: Path | None = None) -> WorkspaceGrid:
-    """The LF workspace grid, from ``data/cache/`` when present and valid, else built and cached."""
+    """The LF workspace grid, from ``data/cache/`` when present and valid, else built and cached.
+
+    A cache file that cannot be read or is not such a grid (truncated, altered, foreign: any
+    error of the zip, of NumPy's format or of its arrays' keys, shapes, dtypes) is rebuilt: one
+    ``UserWarning`` naming the file, then the grid is built again and written atomically over it.
+    A cache folder that cannot be written only warns (the grid is still returned).
+    """
     folder = cache if cache is not None else cache_dir()
     path = folder / f"workspace_LF_{_cache_key(voxel)}.npz"
     if path.exists():
         try:
-            return _load(path)
-        except (OSError, ValueError, KeyError) as err:
-            warnings.warn(f"rebuilding the corrupt workspace cache {path}: {err}", stacklevel=2)
+            return _load(path, voxel)
+        # Any failure to read a cache means "rebuild it": zipfile.BadZipFile (truncated file,
+        # bad CRC-32), OSError, EOFError, ValueError (NumPy header, our checks), KeyError,
+        # pickle.UnpicklingError, zlib.error and whatever else a damaged file raises.
+        except Exception as err:
+            warnings.warn(
+                f"rebuilding the corrupt workspace cache {path}: {type(err).__name__}: {err}",
+                UserWarning,
+                stacklevel=2,
+            )
     grid = build_workspace(voxel)
-    _save(grid, path)
+    try:
+        _save(grid, path)
+    except OSError as err:
+        warnings.warn(
+            f"could not write the workspace cache {path}: {err}", UserWarning, stacklevel=2
+        )
     return grid
 
 

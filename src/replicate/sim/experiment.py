@@ -20,7 +20,7 @@ from typing import Any
 
 import pandas as pd
 
-from replicate.environ import temporary_environ
+from replicate.environ import exit_with_parent, one_thread
 from replicate.sim.feet import FEET, foot_urdf
 from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within
 from replicate.sim.walk import PLANNERS, SIMULATION_VERSION, WalkConfig, run_walk
@@ -147,11 +147,12 @@ def run_platform(
 
         bar = tqdm(total=len(todo), desc="platform runs", disable=not progress)
         n = max(1, min(workers or profile.platform_workers, len(todo)))
-        one_thread = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
         try:
             with (
-                temporary_environ(**one_thread),
-                ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool,
+                one_thread(),
+                ProcessPoolExecutor(
+                    n, mp_context=mp.get_context("spawn"), initializer=exit_with_parent
+                ) as pool,
             ):
                 futures = {
                     pool.submit(_run_one, config, key, out_dir, condition.stem): condition

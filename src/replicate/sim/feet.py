@@ -31,20 +31,23 @@ from pathlib import Path
 
 import numpy as np
 
-from replicate.foot import SOFT
+from replicate.foot import PRESETS, SOFT
 from replicate.kinematics import anymal_c_urdf, leg_kinematics, standing_pose
 from replicate.kinematics.model import LEGS
 from replicate.paths import cache_dir
 from replicate.storage import atomic_write_bytes
 
-FEET = ("ball", "flat", "soft")
+FEET = tuple(PRESETS)  # ("ball", "flat", "soft"): the foot registry's presets
 
-#: Sole footprint (m), the same as :data:`replicate.foot.SOFT`'s.
-SOLE_LENGTH, SOLE_WIDTH, SOLE_THICKNESS = 0.159, 0.056, 0.01
-#: Height of the FOOT frame above the sole's bottom (the ball's contact offset) [m].
-CONTACT_OFFSET = 0.0075
-#: Ankle axes' height above the FOOT frame (the ball's centre) [m].
-ANKLE_HEIGHT = 0.0225
+#: Sole footprint [m]: the foot model's (:class:`replicate.foot.FootShape`, the same for every
+#: preset); the thickness is ours.
+SOLE_LENGTH, SOLE_WIDTH, SOLE_THICKNESS = SOFT.length, SOFT.width, 0.01
+#: Height of the FOOT frame above the sole's bottom: the ball's contact offset [m] (0.0075, from
+#: the URDF through :attr:`replicate.kinematics.LegKinematics.contact_offset`; rounded to 1 um,
+#: below the URDF's 0.1 mm precision, to drop the float noise of the placement arithmetic).
+CONTACT_OFFSET = round(leg_kinematics("LF").contact_offset, 6)
+#: Ankle axes' height above the FOOT frame: the ball's centre, radius minus contact offset [m].
+ANKLE_HEIGHT = round(leg_kinematics("LF").foot_sphere_in_kfe()[1] - CONTACT_OFFSET, 6)
 #: Soft sole: length of the toe and heel segments [m]; the middle plate takes the rest.
 SOFT_SEGMENT = 0.04
 #: Soles collide through small spheres under them: box-heightfield contacts cost 20x more and

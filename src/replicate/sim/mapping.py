@@ -4,7 +4,7 @@ A scan casts one vertical ray per cell centre of a 2 cm grid around the robot (`
 at most 16,383 rays per call). A ray whose first hit is the terrain gives the cell's height plus
 Gaussian noise; a ray whose first hit is the robot leaves the cell NaN (occlusion, as on the real
 robot); a fraction ``dropout`` of cells is NaN at random (missing returns). Vertical rays stand
-in for the robot's depth cameras, without their viewpoint effects (environment.md).
+in for the robot's depth cameras, without their viewpoint effects (docs/deviations.md).
 
 :class:`ElevationMap` fuses the scans as an elevation mapping pipeline does: a cell takes its
 latest valid measurement, so a cell hidden under a leg now keeps what was seen before, and a cell
@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
+
+from replicate.maps import cell_position
 
 #: PyBullet's limit on rays per ``rayTestBatch`` call.
 MAX_RAYS = 16_383
@@ -33,12 +35,8 @@ class Patch:
 
     def cell_xy(self, index: tuple[int, int]) -> tuple[float, float]:
         """World ``(x, y)`` of a cell's centre."""
-        n = self.heights.shape[0]
-        i, j = index
-        return (
-            self.centre[0] + (i - (n - 1) / 2) * self.resolution,
-            self.centre[1] + (j - (n - 1) / 2) * self.resolution,
-        )
+        x, y = cell_position(index, self.heights.shape, self.resolution)
+        return self.centre[0] + x, self.centre[1] + y
 
 
 class ElevationMapper:
@@ -145,7 +143,8 @@ class ElevationMap:
 
     def patch(self, centre: tuple[float, float], cells: int = 40) -> Patch:
         """The hip-centred ``cells x cells`` patch: the map cells nearest its cell centres."""
-        offsets = (np.arange(cells) - (cells - 1) / 2) * self.resolution
+        ids = np.arange(cells)
+        offsets, _ = cell_position((ids, ids), (cells, cells), self.resolution)
         i, j = self._index(centre[0] + offsets, centre[1] + offsets)
         sx, sy = self.heights.shape
         inside_i, inside_j = (i >= 0) & (i < sx), (j >= 0) & (j < sy)

@@ -16,11 +16,17 @@ planned base frame, sent to PyBullet's position control at 250 Hz; the physics r
 A run ends when the robot has travelled ``distance``, falls (|roll| or |pitch| > 35 deg, the base
 within 0.25 m of the ground, a body or thigh on the ground, or a non-finite state), gets stuck
 (less than 2 cm of progress over 8 steps) or runs out of time.
+
+Bad input is refused before the walk with a ``ValueError`` saying what is wrong: a
+:class:`WalkConfig` field out of range, a terrain that cuts into the robot's spawn pose
+(:func:`check_spawn`); during the walk, a planner's invalid :class:`~replicate.planner.
+FootholdChoice` (:func:`check_choice`).
 """
 
 from __future__ import annotations
 
 import math
+import operator
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -32,10 +38,11 @@ import pybullet as pb
 from scipy.ndimage import maximum_filter
 
 from replicate.foot import get_foot
-from replicate.kinematics.model import LEGS, inverse_legs, standing_pose
-from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner, position_cell
+from replicate.kinematics.model import LEGS, inverse_legs, leg_kinematics, standing_pose
+from replicate.maps import position_cell, position_cells
+from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
 from replicate.sim import gait
-from replicate.sim.feet import CONTACT_OFFSET, FEET
+from replicate.sim.feet import CONTACT_OFFSET, FEET, SOLE_LENGTH
 from replicate.sim.mapping import ElevationMap, ElevationMapper, Patch
 from replicate.sim.metrics import max_abs_deg, smoothed_over_distance
 from replicate.sim.robot import SPAWN_HEIGHT, Robot
@@ -88,10 +95,23 @@ class WalkConfig:
             raise ValueError(f"unknown planner {self.planner!r}; choose one of {PLANNERS}")
         if isinstance(self.planner, str) and self.planner == "cnn" and self.checkpoint is None:
             raise ValueError("the cnn planner needs a checkpoint (a trained best.pt)")
-        for name in ("distance", "speed", "step_length", "swing_duration", "log_period"):
+        positive = ("distance", "speed", "step_length", "swing_duration", "log_period", "clearance")
+        for name in positive:
+            if not _number(getattr(self, name)) > 0:
+                raise ValueError(f"{name} must be a positive number, got {getattr(self, name)!r}")
+        for name in ("resolution", "max_time"):  # None: the default
             value = getattr(self, name)
-            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
+            if value is not None and not _number(value) > 0:
+                raise ValueError(f"{name} must be a positive number or None, got {value!r}")
+        for name in ("map_noise", "start_jitter"):
+            if not _number(getattr(self, name)) >= 0:
+                raise ValueError(f"{name} must be a number >= 0, got {getattr(self, name)!r}")
+        if not 0 <= _number(self.map_dropout) < 1:
+            raise ValueError(f"map_dropout must be a fraction in [0, 1), got {self.map_dropout!r}")
+        for name in ("seed", "terrain_seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
         if self.step_length > 0.3:
             raise ValueError(f"step_length {self.step_length} m is beyond a crawl's reach (<= 0.3)")
 
@@ -108,6 +128,83 @@ class WalkConfig:
             out["planner"] = type(self.planner).__name__
         out["checkpoint"] = None if self.checkpoint is None else str(self.checkpoint)
         return out
+
+
+def _number(value: Any) -> float:
+    """``value`` as a float, NaN when it is not a finite real number (so every check fails)."""
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+    return float(value) if ok and math.isfinite(value) else math.nan
+
+
+def spawn_feet(start: np.ndarray, ground: float) -> np.ndarray:
+    """World positions ``(4, 3)`` of the soles' lowest points in the spawn pose (standing joint
+    angles, heading +x, base ``SPAWN_HEIGHT`` above ``ground``) [m]."""
+    local = np.stack([leg_kinematics(leg).forward(standing_pose(leg)[None])[0] for leg in LEGS])
+    base = np.array([start[0], start[1], ground + SPAWN_HEIGHT])
+    return base + local - np.array([0.0, 0.0, CONTACT_OFFSET])
+
+
+def check_spawn(field: Heightfield, start: np.ndarray) -> None:
+    """``ValueError`` when the terrain cuts into the robot's spawn pose.
+
+    The robot is spawned with its base ``SPAWN_HEIGHT`` above the terrain at ``start`` and its
+    soles a few millimetres above it; nowhere under the robot (the rectangle around the four
+    feet, widened by half a sole's length) may the terrain rise above the lowest sole. Otherwise
+    PyBullet would start with the terrain inside a foot or the body and the walk end as a "fall".
+    """
+    start = np.asarray(start, dtype=float)
+    ground = float(field.height_at(start[0], start[1]))
+    soles = spawn_feet(start, ground)
+    low = soles[:, :2].min(axis=0) - SOLE_LENGTH / 2
+    high = soles[:, :2].max(axis=0) + SOLE_LENGTH / 2
+    n = np.ceil((high - low) / (field.resolution / 2)).astype(int) + 1
+    x, y = np.meshgrid(np.linspace(low[0], high[0], n[0]), np.linspace(low[1], high[1], n[1]))
+    heights = field.height_at(x, y)
+    k = np.unravel_index(np.argmax(heights), heights.shape)
+    top, limit = float(heights[k]), float(soles[:, 2].min())
+    if top > limit + 1e-9:
+        raise ValueError(
+            f"the terrain cuts into the robot's spawn pose: it rises to {top:.3f} m at (x, y) = "
+            f"({x[k]:.3f}, {y[k]:.3f}) m under the robot, {top - limit:.3f} m above the spawned "
+            f"soles ({limit:.3f} m: the terrain at the start ({start[0]:.3f}, {start[1]:.3f}) m, "
+            f"{ground:.3f} m, + the base's spawn height {SPAWN_HEIGHT} m - the legs' standing "
+            f"height); the ground under the robot's start (x in [{low[0]:.2f}, {high[0]:.2f}], "
+            f"y in [{low[1]:.2f}, {high[1]:.2f}] m) must not rise above the terrain at the start "
+            f"(a user array puts the start 0.7 m from its low-x edge)"
+        )
+
+
+def check_choice(choice: Any, elevation: np.ndarray, resolution: float, planner: Any) -> None:
+    """``ValueError`` naming the planner and the problem when its answer is not a foothold on
+    the map: an index outside it, a position not finite or off the map (a NaN height only on a
+    missing cell, as the built-in planners' fallback gives)."""
+    bad = f"the planner {type(planner).__name__} returned an invalid foothold"
+    index, position = getattr(choice, "index", None), getattr(choice, "position", None)
+    if index is None or position is None:
+        raise ValueError(f"{bad}: {choice!r} is not a FootholdChoice (no index or position)")
+    try:
+        i, j = (operator.index(v) for v in index)
+    except (TypeError, ValueError):
+        raise ValueError(f"{bad}: index {index!r} is not a pair of integer cells") from None
+    sx, sy = elevation.shape
+    if not (0 <= i < sx and 0 <= j < sy):
+        raise ValueError(f"{bad}: index {(i, j)} lies outside the {sx} x {sy} map")
+    try:
+        x, y, z = (float(v) for v in position)
+    except (TypeError, ValueError):
+        raise ValueError(f"{bad}: position {position!r} is not (x, y, z) in metres") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"{bad}: position {position!r} is not finite")
+    if not math.isfinite(z) and not (math.isnan(z) and math.isnan(elevation[i, j])):
+        raise ValueError(
+            f"{bad}: position {position!r} has a non-finite height on a mapped cell {(i, j)}"
+        )
+    half_x, half_y = sx * resolution / 2, sy * resolution / 2
+    if abs(x) > half_x + 1e-9 or abs(y) > half_y + 1e-9:
+        raise ValueError(
+            f"{bad}: position ({x:.3f}, {y:.3f}) m lies outside the map (|x| <= {half_x:.3f}, "
+            f"|y| <= {half_y:.3f} m around the hip)"
+        )
 
 
 @dataclass
@@ -182,6 +279,13 @@ class _Walker:
         self.config = config
         self.rng = np.random.default_rng(config.seed)
         self.field = as_heightfield(config.terrain, config.resolution, config.terrain_seed)
+        jitter = config.start_jitter
+        self.start = self.rng.uniform(-jitter, jitter, 2) if jitter > 0 else np.zeros(2)
+        check_spawn(self.field, self.start)  # before PyBullet: bad input leaves nothing behind
+        planner = config.planner
+        self.planner = (
+            make_planner(planner, config.checkpoint) if isinstance(planner, str) else planner
+        )
         self.client = pb.connect(pb.GUI if config.gui else pb.DIRECT)
         pb.setGravity(0, 0, -9.81, physicsClientId=self.client)
         pb.setTimeStep(TIME_STEP, physicsClientId=self.client)
@@ -189,8 +293,6 @@ class _Walker:
             numSolverIterations=SOLVER_ITERATIONS, physicsClientId=self.client
         )
         self.terrain = load_terrain(self.client, self.field)
-        jitter = config.start_jitter
-        self.start = self.rng.uniform(-jitter, jitter, 2) if jitter > 0 else np.zeros(2)
         ground = float(self.field.height_at(self.start[0], self.start[1]))
         self.robot = Robot(self.client, config.foot, [*self.start, ground + SPAWN_HEIGHT])
         self.q_cmd = np.array([standing_pose(leg) for leg in LEGS])
@@ -206,10 +308,6 @@ class _Walker:
             np.random.default_rng([config.seed, 1]),
         )
         self.map = ElevationMap(self.mapper, self.field.extent)
-        planner = config.planner
-        self.planner = (
-            make_planner(planner, config.checkpoint) if isinstance(planner, str) else planner
-        )
         self.foot_shape = get_foot(config.foot)
         self.t = 0.0
         self.ticks = 0
@@ -395,6 +493,7 @@ class _Walker:
         t0 = time.perf_counter()
         choice = self.planner.plan(elevation, nominal, self.foot_shape, leg)
         self.planning_ms.append((time.perf_counter() - t0) * 1e3)
+        check_choice(choice, elevation, patch.resolution, self.planner)
         x, y = hip[0] + choice.position[0], hip[1] + choice.position[1]
         z = hip[2] + choice.position[2]
         if not np.isfinite(z):  # the nominal fallback on a missing cell: the patch's median
@@ -516,14 +615,12 @@ def _unwrap_rpy(rpy: np.ndarray, heading: float) -> np.ndarray:
 
 def _terrain_max(patch: Patch, start: np.ndarray, end: np.ndarray) -> float:
     """Highest mapped terrain within 5 cm of the straight swing path (NaN cells ignored)."""
-    n = patch.heights.shape[0]
     s = np.linspace(0.0, 1.0, 25)[:, None]
-    xy = start[:2] + (end[:2] - start[:2]) * s
-    i = np.clip(np.rint((xy[:, 0] - patch.centre[0]) / patch.resolution + (n - 1) / 2), 0, n - 1)
-    j = np.clip(np.rint((xy[:, 1] - patch.centre[1]) / patch.resolution + (n - 1) / 2), 0, n - 1)
+    xy = start[:2] + (end[:2] - start[:2]) * s - np.asarray(patch.centre)
+    i, j = position_cells(xy[:, 0], xy[:, 1], patch.heights.shape, patch.resolution)
     r = math.ceil(0.05 / patch.resolution)
     heights = np.where(np.isnan(patch.heights), -np.inf, patch.heights)
-    highest = maximum_filter(heights, size=2 * r + 1, mode="nearest")[i.astype(int), j.astype(int)]
+    highest = maximum_filter(heights, size=2 * r + 1, mode="nearest")[i, j]
     finite = highest[np.isfinite(highest)]
     return float(finite.max()) if finite.size else max(float(start[2]), float(end[2]))
 

@@ -1,27 +1,31 @@
-"""Figures of the platform runs (notebook 06; paper Figs. 10-15)."""
+"""Figures of the platform runs (notebook 06): walk snapshots (Figs. 10, 13), base roll and pitch
+over distance (Figs. 11, 14), the chosen footholds (Figs. 12, 15), the platform itself, and the
+summaries per foot and planner beside the paper's numbers (:data:`replicate.paper.PLATFORM`).
+
+Each planner is drawn in its :data:`replicate.plots.PLANNER_COLOURS`.
+"""
 
 from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.image import AxesImage
 
+from replicate.paper import PLATFORM
+from replicate.plots import PLANNER_COLOURS, PLANNER_LABELS
 from replicate.sim.metrics import smoothed_over_distance
 from replicate.sim.world import Heightfield
 
-#: The paper's platform results (Sec. VI; design.md): max |pitch|, |roll| [deg] and speed [m/s].
-PAPER_PLATFORM = {
-    "ball": {"baseline": {"pitch": 6.16, "roll": 6.36}, "ours": {"pitch": 3.98, "roll": 4.67}},
-    "soft": {"baseline": {"pitch": 5.40, "roll": 7.34}, "ours": {"pitch": 4.28, "roll": 3.97}},
-    "speed_mps": {"baseline": 0.0288, "ours": 0.0197},
-    "notes": "soft feet: the baseline got stuck; 0.4 m/s reference speed; one run each",
-}
 
-PLANNER_COLOURS = {"cnn": "tab:red", "oracle": "tab:orange", "baseline": "tab:blue"}
-PLANNER_LABELS = {"cnn": "ours (CNN)", "oracle": "exact oracle", "baseline": "baseline [19]"}
-
-
-def _field_image(ax, field: Heightfield, xlim=None, ylim=None):
+def _field_image(
+    ax: Axes,
+    field: Heightfield,
+    xlim: tuple[float, float] | None = None,
+    ylim: tuple[float, float] | None = None,
+) -> AxesImage:
     (xa, xb), (ya, yb) = field.extent
     r = field.resolution
     image = ax.imshow(
@@ -42,7 +46,7 @@ def _field_image(ax, field: Heightfield, xlim=None, ylim=None):
     return image
 
 
-def plot_platform(field: Heightfield):
+def plot_platform(field: Heightfield) -> Figure:
     """The platform heightfield, top down."""
     fig, ax = plt.subplots(figsize=(9, 3.6))
     image = _field_image(ax, field)
@@ -54,7 +58,7 @@ def plot_platform(field: Heightfield):
     return fig
 
 
-def plot_roll_pitch(logs: dict[str, pd.DataFrame], foot: str, window: float = 0.1):
+def plot_roll_pitch(logs: dict[str, pd.DataFrame], foot: str, window: float = 0.1) -> Figure:
     """Base roll and pitch over travelled distance, per planner (Figs. 11, 14): the moving
     average over ``window`` metres bold, the raw signal faint."""
     fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
@@ -78,7 +82,7 @@ def plot_roll_pitch(logs: dict[str, pd.DataFrame], foot: str, window: float = 0.
     return fig
 
 
-def plot_footholds(field: Heightfield, footholds: dict[str, pd.DataFrame], foot: str):
+def plot_footholds(field: Heightfield, footholds: dict[str, pd.DataFrame], foot: str) -> Figure:
     """Planned footholds of each planner on the terrain (Figs. 12, 15)."""
     fig, ax = plt.subplots(figsize=(9, 3.6))
     xs = np.concatenate([f["planned_x"].to_numpy() for f in footholds.values()] or [np.zeros(1)])
@@ -99,7 +103,7 @@ def plot_footholds(field: Heightfield, footholds: dict[str, pd.DataFrame], foot:
     return fig
 
 
-def plot_condition_bars(summary: pd.DataFrame):
+def plot_condition_bars(summary: pd.DataFrame) -> Figure:
     """Mean max |roll| and |pitch| per foot and planner with 95 % intervals, paper beside."""
     feet = list(dict.fromkeys(summary["foot"]))
     planners = list(dict.fromkeys(summary["planner"]))
@@ -128,7 +132,7 @@ def plot_condition_bars(summary: pd.DataFrame):
                 label=PLANNER_LABELS.get(planner, planner),
             )
         for f_index, foot in enumerate(feet):
-            paper = PAPER_PLATFORM.get(foot)
+            paper = PLATFORM.get(foot)
             if paper:
                 for who, marker in (("ours", "v"), ("baseline", "^")):
                     ax.plot(f_index, paper[who][key], marker, color="k", ms=7, mfc="none")
@@ -141,7 +145,7 @@ def plot_condition_bars(summary: pd.DataFrame):
     return fig
 
 
-def plot_speed_slips(summary: pd.DataFrame):
+def plot_speed_slips(summary: pd.DataFrame) -> Figure:
     """Mean speed, mean of the largest stance slip, travelled distance, and stuck / fallen runs."""
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
     labels = [f"{f}\n{p}" for f, p in zip(summary["foot"], summary["planner"], strict=True)]
@@ -164,7 +168,9 @@ def plot_speed_slips(summary: pd.DataFrame):
     return fig
 
 
-def plot_snapshots(field: Heightfield, log: pd.DataFrame, footholds: pd.DataFrame, n: int = 4):
+def plot_snapshots(
+    field: Heightfield, log: pd.DataFrame, footholds: pd.DataFrame, n: int = 4
+) -> Figure:
     """A walk as a sequence of top-down snapshots (Figs. 10, 13, drawn with matplotlib): the
     base's path so far, its position, and each leg's latest foothold."""
     walking = log[log["phase"] != "settle"]

@@ -1,4 +1,7 @@
-"""Figures of the network notebooks: training curves (Fig. 7), the RMSE heatmap (Fig. 8), regret."""
+"""Figures of the network (notebooks 04, 05): the training curves (Fig. 7), the RMSE heatmap over
+the (C_p, C_r) grid (Fig. 8), the foothold regret, and the planners' choices on test patches
+(Fig. 9, each planner in its :data:`replicate.plots.PLANNER_COLOURS`).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +11,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+
+from replicate.maps import cell_position
+from replicate.plots import PLANNER_COLOURS, PLANNER_LABELS, top_down
 
 
 def plot_training_curves(history: pd.DataFrame) -> Figure:
@@ -104,40 +110,36 @@ def plot_planner_choices(
     resolution: float = 0.02,
     count: int = 3,
 ) -> Figure:
-    """Fig. 9-style: patches (rows) by foot (columns), each planner's foothold marked."""
-    from replicate.plots import top_down
+    """Fig. 9-style: patches (rows) by foot (columns), each planner's foothold marked.
 
+    ``choices`` maps ``(planner, foot)`` to one cell per patch; each planner is drawn in its
+    :data:`~replicate.plots.PLANNER_COLOURS` and named by :data:`~replicate.plots.PLANNER_LABELS`.
+    """
     planners = sorted({p for p, _ in choices})
     feet = list(dict.fromkeys(f for _, f in choices))
     markers = dict(zip(planners, ["o", "s", "^", "D"], strict=False))
-    colours = dict(zip(planners, ["tab:red", "tab:blue", "tab:green", "tab:orange"], strict=False))
     n = min(count, len(patches))
     fig, axes = plt.subplots(
         n, len(feet), figsize=(3.6 * len(feet), 3.4 * n), layout="constrained", squeeze=False
     )
-    half = (patches.shape[1] - 1) / 2
+    shape = patches.shape[1:]
+    nx, ny = cell_position(nominal, shape, resolution)
     for r in range(n):
         for c, foot in enumerate(feet):
             ax = axes[r, c]
             top_down(ax, patches[r].astype(np.float32), resolution, cmap="terrain")
-            ax.plot(
-                (nominal[1] - half) * resolution,
-                (nominal[0] - half) * resolution,
-                "+",
-                color="k",
-                markersize=12,
-            )
+            ax.plot(ny, nx, "+", color="k", markersize=12)
             for p in planners:
-                i, j = choices[(p, foot)][r]
+                x, y = cell_position(choices[(p, foot)][r], shape, resolution)
                 ax.plot(
-                    (j - half) * resolution,
-                    (i - half) * resolution,
+                    y,
+                    x,
                     markers[p],
-                    color=colours[p],
+                    color=PLANNER_COLOURS.get(p, "k"),
                     markerfacecolor="none",
                     markersize=9,
                     mew=2,
-                    label=p if (r, c) == (0, 0) else None,
+                    label=PLANNER_LABELS.get(p, p) if (r, c) == (0, 0) else None,
                 )
             if r == 0:
                 ax.set_title(f"{foot} foot")

@@ -1,4 +1,9 @@
-"""Figures of the dataset notebooks: the world map, sample labels, label histograms (Fig. 6)."""
+"""Figures of the dataset (notebooks 02, 03): the world map, sample labels, the label distribution
+per foot, and the label histograms before and after rebalancing (Fig. 6).
+
+Labels are on the scale of :mod:`replicate.labels`: levels ``0 .. MAX_LEVEL`` are feasible, level
+``INFEASIBLE`` is drawn grey.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +13,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from replicate.plots import top_down
+from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LEVELS, MAX_LEVEL, infeasible_share
+from replicate.plots import LEVEL_CMAP, top_down
 from replicate.terrain import TILE_KINDS
-
-LEVEL_CMAP = plt.get_cmap("viridis").with_extremes(bad="0.75")
 
 
 def plot_world_map(heights: np.ndarray, kinds: np.ndarray, resolution: float = 0.02) -> Figure:
@@ -49,12 +53,12 @@ def plot_sample_labels(
     """Rows: sample patches; columns: the patch, then its label levels for each named foot.
 
     ``inputs`` is ``(n, 40, 40)``; ``labels`` maps a foot name to ``(n, 40, 40)`` uint8 levels;
-    level 255 (infeasible) is grey.
+    level :data:`~replicate.labels.INFEASIBLE` (255) is grey.
     """
     n = len(inputs)
     cols = 1 + len(labels)
-    feasible = np.concatenate([lab[lab < 255] for lab in labels.values()])
-    vmax = int(feasible.max()) if feasible.size else 254  # contrast: the shown levels only
+    feasible = np.concatenate([lab[lab <= MAX_LEVEL] for lab in labels.values()])
+    vmax = int(feasible.max()) if feasible.size else MAX_LEVEL  # contrast: the shown levels only
     fig, axes = plt.subplots(
         n, cols, figsize=(3.1 * cols, 3.0 * n), layout="constrained", squeeze=False
     )
@@ -62,13 +66,15 @@ def plot_sample_labels(
         im = top_down(axes[r, 0], inputs[r].astype(np.float32), resolution, cmap="terrain")
         fig.colorbar(im, ax=axes[r, 0], shrink=0.8)
         for c, (name, lab) in enumerate(labels.items(), start=1):
-            shown = np.where(lab[r] == 255, np.nan, lab[r].astype(float))
+            shown = np.where(lab[r] == INFEASIBLE, np.nan, lab[r].astype(float))
             im = top_down(axes[r, c], shown, resolution, cmap=LEVEL_CMAP, vmin=0, vmax=vmax)
             if r == 0:
                 axes[r, c].set_title(f"label, {name}")
         if r == 0:
             axes[r, 0].set_title("patch, height rel. hip [m]")
-    fig.colorbar(im, ax=list(axes[:, -1]), shrink=0.5, label="cost level (grey: 255, infeasible)")
+    fig.colorbar(
+        im, ax=list(axes[:, -1]), shrink=0.5, label=f"cost level (grey: {INFEASIBLE}, infeasible)"
+    )
     for ax in axes.ravel():
         ax.set_xlabel("")
         ax.set_ylabel("")
@@ -78,12 +84,12 @@ def plot_sample_labels(
 def plot_foot_level_distributions(level_counts: Mapping[str, np.ndarray]) -> Figure:
     """Distribution of the feasible levels per foot (each normalised), infeasible share noted."""
     fig, ax = plt.subplots(figsize=(8, 4.2), layout="constrained")
-    levels = np.arange(255)
+    levels = np.arange(FEASIBLE_LEVELS)
     for name, counts in level_counts.items():
-        feasible = counts[:255]
-        share = counts[255] / max(counts.sum(), 1)
+        feasible = counts[:FEASIBLE_LEVELS]
+        share = infeasible_share(counts)
         ax.plot(levels, feasible / max(feasible.sum(), 1), label=f"{name} (infeasible {share:.0%})")
-    ax.set_xlabel("cost level (0 best ... 254 worst feasible)")
+    ax.set_xlabel(f"cost level (0 best ... {MAX_LEVEL} worst feasible)")
     ax.set_ylabel("fraction of feasible cells")
     ax.set_yscale("log")
     ax.legend(fontsize=7, ncols=2)
@@ -96,14 +102,14 @@ def plot_fig6(
 ) -> Figure:
     """Fig. 6: label histograms (a) before and (b) after rebalancing, log scale."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
-    a.bar(np.arange(256), level_counts, width=1.0, color="tab:blue")
+    a.bar(np.arange(LEVELS), level_counts, width=1.0, color="tab:blue")
     a.set_yscale("log")
-    a.set_xlabel("cost level (255 = infeasible)")
+    a.set_xlabel(f"cost level ({INFEASIBLE} = infeasible)")
     a.set_ylabel("cells")
-    a.set_title("(a) raw: 256 levels")
+    a.set_title(f"(a) raw: {LEVELS} levels")
     a.annotate(
-        f"infeasible: {int(level_counts[255]):,}",
-        (255, level_counts[255]),
+        f"infeasible: {int(level_counts[INFEASIBLE]):,}",
+        (INFEASIBLE, level_counts[INFEASIBLE]),
         xytext=(-10, -14),
         textcoords="offset points",
         ha="right",
@@ -124,7 +130,7 @@ def plot_fig6(
     b.set_title(f"(b) rebalanced: {len(class_counts)} classes")
     b.annotate(
         f"infeasible: {int(class_counts[-1]):,}",
-        (255, class_counts[-1]),
+        (INFEASIBLE, class_counts[-1]),
         xytext=(-10, -14),
         textcoords="offset points",
         ha="right",

@@ -1,13 +1,14 @@
-"""Figures shared by the notebooks (Figs. 3 and 4 of the paper), saved atomically as PNG.
+"""The foot model's figures (notebook 01): the soles (Fig. 3), the (C_p, C_r) design space, the
+cost maps and chosen footholds (Fig. 4), the workspace margin (eq. 4) and the kinematic maps J_K
+(eq. 3) with the reasons of infeasibility.
 
-Maps are drawn top-down as the robot sees them: x (axis 0, forward) points up, y (axis 1, left)
-points left. Plotting holds no algorithm: every value drawn comes from the kernels.
+Maps are drawn top-down (:func:`replicate.plots.top_down`); cells are placed by
+:mod:`replicate.maps`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -15,36 +16,16 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from replicate.foot import FootShape
-from replicate.maps import grid
-from replicate.storage import atomic_write
+from replicate.maps import cell_position
+from replicate.plots import FOOT_COLOURS, top_down
 
-FOOT_COLOURS = {"ball": "tab:red", "flat": "tab:blue", "soft": "tab:green"}
-
-
-def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
-    """Save ``fig`` as PNG at ``path`` atomically (same figure, same bytes)."""
-    return atomic_write(
-        path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight")
-    )
-
-
-def _map_extent(shape: tuple[int, int], resolution: float) -> list[float]:
-    x, y = grid(shape, resolution)
-    h = resolution / 2
-    return [y[0, 0] - h, y[0, -1] + h, x[0, 0] - h, x[-1, 0] + h]
-
-
-def top_down(ax: plt.Axes, image: np.ndarray, resolution: float, **kwargs) -> plt.cm.ScalarMappable:
-    im = ax.imshow(image, origin="lower", extent=_map_extent(image.shape, resolution), **kwargs)
-    ax.invert_xaxis()  # y points left
-    ax.set_xlabel("y [m] (left)")
-    ax.set_ylabel("x [m] (forward)")
-    return im
-
-
-def _cell_position(index: tuple[int, int], shape: tuple[int, int], resolution: float):
-    x, y = grid(shape, resolution)
-    return x[index], y[index]
+#: Colours of the reasons a foothold is kinematically infeasible.
+INFEASIBLE_COLOURS = {
+    "outside_workspace": "0.55",
+    "leg_collision": "tab:red",
+    "under_body": "tab:purple",
+    "missing": "k",
+}
 
 
 def _footprint_patch(
@@ -52,7 +33,7 @@ def _footprint_patch(
 ) -> Rectangle:
     """The footprint's cells around candidate ``index`` as a rectangle in plot coordinates."""
     (bx, ax_), (by, ay) = foot.footprint_window(resolution)
-    x, y = _cell_position(index, shape, resolution)
+    x, y = cell_position(index, shape, resolution)
     h = resolution / 2
     x0, x1 = x - bx * resolution - h, x + ax_ * resolution + h
     y0, y1 = y - by * resolution - h, y + ay * resolution + h
@@ -161,7 +142,7 @@ def plot_cost_maps(
     finite = np.concatenate([c[np.isfinite(c)] for c in costs.values()])
     vmax = float(np.percentile(finite, 95)) if finite.size else 1.0
     cmap = plt.get_cmap("magma_r").with_extremes(bad="0.7")
-    nx, ny = _cell_position(nominal, elevation.shape, resolution)
+    nx, ny = cell_position(nominal, elevation.shape, resolution)
     for k, (name, cost) in enumerate(costs.items(), start=1):
         ax = axes[k]
         shown = np.where(np.isfinite(cost), cost, np.nan)
@@ -171,7 +152,7 @@ def plot_cost_maps(
             target.add_patch(
                 _footprint_patch(choices[name], elevation.shape, feet[name], resolution, colour)
             )
-            x, y = _cell_position(choices[name], elevation.shape, resolution)
+            x, y = cell_position(choices[name], elevation.shape, resolution)
             target.plot(
                 y, x, "o", color=colour, markersize=5, label=name if target is axes[0] else None
             )
@@ -210,15 +191,6 @@ def plot_workspace_slices(
         ax.set_title(title)
     fig.colorbar(im, ax=list(axes), label="workspace margin $K_M$ [m]")
     return fig
-
-
-#: Colours of the reasons a foothold is kinematically infeasible.
-INFEASIBLE_COLOURS = {
-    "outside_workspace": "0.55",
-    "leg_collision": "tab:red",
-    "under_body": "tab:purple",
-    "missing": "k",
-}
 
 
 def plot_kinematic_maps(

@@ -1,0 +1,261 @@
+"""The repository stands on its own: no file refers to a path outside it, every document a reader
+is pointed to lives in it, the docs cite code and tests that exist, and the README's numbers are
+the committed results'."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from pathlib import Path
+
+import pytest
+from conftest import ROOT
+
+import replicate.paper
+from replicate.paths import reference_dir, reference_file
+from replicate.results import README_BEGIN, readme_block, render_readme_summary
+
+THIS = Path(__file__).resolve()
+#: What is scanned: code, tests, notebooks, documents and build files.
+SUFFIXES = (".md", ".py", ".ipynb")
+NAMES = ("Makefile", "pyproject.toml")
+EXTRA = (".ci/run",)
+#: Never scanned: git-ignored or generated folders (see .gitignore).
+SKIPPED = {".git", ".venv", "__pycache__", ".pytest_cache", ".ruff_cache", ".ipynb_checkpoints"}
+SKIPPED_AT_ROOT = {"runs", "build"}
+
+# The patterns are written so that this file does not match them itself.
+OUTSIDE = (
+    (re.compile(r"\.\./+shared\b"), "a folder beside the clone"),
+    (re.compile(r"\bshared/(?:design|paper|style)\.md|\bshared/referenc[e]"), "a shared document"),
+    (re.compile(r"/wor[k]/"), "the machine's work folder"),
+    (re.compile(r"(?<![\w.~-])/(?:home|Users)/[A-Za-z0-9_.-]+"), "an absolute home path"),
+    (re.compile(r"(?<![\w.~-])/roo[t]/"), "an absolute home path"),
+)
+#: A document's name in any text: ``docs/design.md``, ``../environment.md``, ``README.md``.
+DOCUMENT = re.compile(r"(?<![\w/.-])((?:\.\./|\./)*[\w-]+(?:/[\w.-]+)*\.md)\b")
+URL = re.compile(r"[a-z]+://\S+")
+#: A markdown link's target.
+LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
+TEST_REF = re.compile(r"(tests/test_\w+\.py)::(test_\w+)")
+CODE_REF = re.compile(r"\b((?:src|notebooks|benchmarks)/[\w/.-]+\.(?:py|ipynb))")
+PAPER_REF = re.compile(r"replicate\.paper\.([A-Z][A-Z0-9_]*)")
+
+
+def scanned_files(root: Path) -> list[Path]:
+    """Every code, test, notebook, document and build file of the checkout at ``root``."""
+    found = []
+    for folder, dirs, files in os.walk(root):
+        here = Path(folder)
+        rel = here.relative_to(root)
+        keep = []
+        for d in sorted(dirs):
+            if d in SKIPPED or d.endswith(".egg-info"):
+                continue
+            if rel == Path(".") and d in SKIPPED_AT_ROOT:
+                continue
+            if rel == Path("figures") and d != "default":  # only the default's are committed
+                continue
+            keep.append(d)
+        dirs[:] = keep
+        for name in sorted(files):
+            path = here / name
+            if rel.parts[:1] == ("data",) and path.relative_to(root) != Path("data/README.md"):
+                continue
+            if name.endswith(SUFFIXES) or name in NAMES or str(path.relative_to(root)) in EXTRA:
+                found.append(path)
+    return found
+
+
+def outside_references(root: Path) -> list[str]:
+    """``file:line: text (why)`` for every reference to a path outside ``root``."""
+    offenders = []
+    for path in scanned_files(root):
+        for number, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            for pattern, why in OUTSIDE:
+                for match in pattern.finditer(line):
+                    rel = path.relative_to(root)
+                    offenders.append(f"{rel}:{number}: {match.group(0)!r} ({why})")
+    return offenders
+
+
+def _inside(path: Path, root: Path) -> bool:
+    try:
+        path.resolve().relative_to(root.resolve())
+    except ValueError:
+        return False
+    return True
+
+
+def missing_documents(root: Path, skip: tuple[Path, ...] = ()) -> list[str]:
+    """Documents (``*.md``) named anywhere that do not exist in the repository. A name resolves
+    relative to the naming file, or to the root, or is a generated per-profile document that
+    ``figures/default/`` holds (``results.md``). Files in ``skip`` are not read."""
+    generated = {p.name for p in (root / "figures" / "default").glob("*.md")}
+    missing = []
+    for path in scanned_files(root):
+        if path in skip:
+            continue
+        for number, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            urls = [m.span() for m in URL.finditer(line)]
+            for match in DOCUMENT.finditer(line):
+                name = match.group(1)
+                if any(a <= match.start() < b for a, b in urls):
+                    continue
+                candidates = [path.parent / name, root / name]
+                if any(c.is_file() and _inside(c, root) for c in candidates):
+                    continue
+                if "/" not in name and name in generated:
+                    continue
+                missing.append(f"{path.relative_to(root)}:{number}: {name}")
+    return missing
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a markdown heading."""
+    text = re.sub(r"[^\w\- ]", "", heading.strip().lower())
+    return text.replace(" ", "-")
+
+
+def broken_links(root: Path) -> list[str]:
+    """Markdown links of the repository's documents whose target is not in the repository (or,
+    for ``#anchor`` links, not a heading of the same document)."""
+    broken = []
+    for path in scanned_files(root):
+        if path.suffix != ".md":
+            continue
+        text = path.read_text()
+        anchors = {_slug(h) for h in re.findall(r"^#+ (.+)$", text, flags=re.M)}
+        for target in LINK.findall(text):
+            if re.match(r"[a-z]+:", target):  # http:, https:, mailto:
+                continue
+            file_part, _, anchor = target.partition("#")
+            if not file_part:
+                if anchor not in anchors:
+                    broken.append(f"{path.relative_to(root)}: #{anchor}")
+                continue
+            resolved = path.parent / file_part
+            if not (resolved.exists() and _inside(resolved, root)):
+                broken.append(f"{path.relative_to(root)}: {target}")
+    return broken
+
+
+def test_nothing_refers_to_a_path_outside_the_repository():
+    offenders = outside_references(ROOT)
+    assert not offenders, "paths outside the repository:\n" + "\n".join(offenders)
+
+
+def test_the_scan_catches_outside_paths_and_missing_documents(tmp_path):
+    """The checks can fail: a tree with each kind of outside reference is caught."""
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "README.md").write_text(
+        "See ../" + "sha" + "red/design.md and [the design](docs/design.md).\n"
+    )
+    (tmp_path / "docs" / "notes.md").write_text("[up](../../elsewhere.md) " + "/ho" + "me/me/x\n")
+    (tmp_path / "code.py").write_text('PATH = "/wo' + "rk/shared/" + 'reference"\n')
+    (tmp_path / "Makefile").write_text("include ../" + "sha" + "red/style.md\n")
+    offenders = outside_references(tmp_path)
+    assert len(offenders) >= 5
+    assert {o.split(":")[0] for o in offenders} == {
+        "README.md",
+        "Makefile",
+        "code.py",
+        "docs/notes.md",
+    }
+    assert "README.md:1: docs/design.md" in missing_documents(tmp_path)
+    assert broken_links(tmp_path) == [
+        "README.md: docs/design.md",
+        "docs/notes.md: ../../elsewhere.md",
+    ]
+
+
+def test_every_document_named_lives_in_the_repository():
+    missing = missing_documents(ROOT, skip=(THIS,))  # this file's names are test fixtures
+    assert not missing, "documents named but not in the repository:\n" + "\n".join(missing)
+
+
+def test_markdown_links_resolve_inside_the_repository():
+    broken = broken_links(ROOT)
+    assert not broken, "broken links:\n" + "\n".join(broken)
+
+
+def _docs() -> list[Path]:
+    return [ROOT / "README.md", ROOT / "environment.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def test_docs_cite_tests_code_and_paper_numbers_that_exist():
+    problems = []
+    for doc in _docs():
+        text = doc.read_text()
+        for test_file, name in TEST_REF.findall(text):
+            path = ROOT / test_file
+            if not path.is_file() or f"def {name}(" not in path.read_text():
+                problems.append(f"{doc.name}: {test_file}::{name}")
+        for code in CODE_REF.findall(text):
+            if not (ROOT / code).exists():
+                problems.append(f"{doc.name}: {code}")
+        for name in PAPER_REF.findall(text):
+            if not hasattr(replicate.paper, name):
+                problems.append(f"{doc.name}: replicate.paper.{name}")
+    assert not problems, "cited but missing:\n" + "\n".join(problems)
+
+
+def test_deviations_table_has_the_five_columns_on_every_row():
+    lines = [
+        line
+        for line in (ROOT / "docs" / "deviations.md").read_text().splitlines()
+        if line.startswith("| ")
+    ]
+    header = [c.strip() for c in lines[0].strip("|").split(" | ")]
+    for column in ("the paper says", "we do", "why", "where in code", "which test"):
+        assert column in header
+    rows = lines[2:]
+    assert len(rows) >= 20
+    for row in rows:
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", row.strip().strip("|"))]
+        assert len(cells) == len(header) and all(cells), row
+        test_cell = cells[header.index("which test")]
+        assert test_cell == "none" or TEST_REF.search(test_cell), row
+
+
+def test_readme_numbers_are_the_committed_results():
+    """README's block is the render of the committed ``figures/default/results.json``: rerun
+    ``write_results_md("default")`` (``make reproduce`` does) after the results change."""
+    readme = (ROOT / "README.md").read_text()
+    assert README_BEGIN in readme
+    results = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
+    assert readme_block(readme) == render_readme_summary(results)
+
+
+def test_reference_files_are_in_the_repository_and_a_missing_one_is_named(tmp_path, monkeypatch):
+    monkeypatch.delenv("REPLICATE_REFERENCE", raising=False)
+    assert reference_dir(ROOT) == ROOT / "reference"
+    for name in ("released_model_test_confusion_matrix.csv", "released_model_metadata.json"):
+        assert reference_file(name, ROOT).is_file()
+        assert name in (ROOT / "reference" / "README.md").read_text()
+    with pytest.raises(FileNotFoundError, match=r"released_model_metadata\.json.*reference"):
+        reference_file("released_model_metadata.json", tmp_path)
+
+
+def test_write_results_md_refreshes_only_the_readme_block_and_only_for_default(tmp_path):
+    from replicate.results import README_END, write_results_md
+
+    results = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
+    for profile in ("default", "smoke"):
+        folder = tmp_path / "figures" / profile
+        folder.mkdir(parents=True)
+        (folder / "results.json").write_text(json.dumps(results))
+    before = f"# Title\n\nprose 1\n\n{README_BEGIN}\nstale\n{README_END}\n\nprose 2\n"
+    readme = tmp_path / "README.md"
+    readme.write_text(before)
+    write_results_md("smoke", tmp_path)
+    assert readme.read_text() == before  # only the default profile's numbers go to the README
+    write_results_md("default", tmp_path)
+    after = readme.read_text()
+    assert readme_block(after) == render_readme_summary(results)
+    assert after.startswith(f"# Title\n\nprose 1\n\n{README_BEGIN}\n")
+    assert after.endswith(f"{README_END}\n\nprose 2\n") and "stale" not in after
+    write_results_md("default", tmp_path)
+    assert readme.read_text() == after  # idempotent
+    assert "not run" in render_readme_summary({"profile": "default"})
