@@ -29,19 +29,20 @@ def small_dataset(tmp_path_factory) -> Path:
     return out
 
 
-def training_batch(dataset_dir: Path, rows: int):
-    """The first ``rows`` training rows of a dataset as tensors, with its class weights and table.
+def training_batch(dataset_dir: Path, patches: int):
+    """The first ``patches`` training patches of a dataset with all their feet, as grouped
+    tensors, with its class weights and table.
 
-    Returns ``(x, f, y, weights, table)``.
+    Returns ``(x (P, 1, 40, 40), f (P, F, 2), y (P * F, 40, 40), weights, table)``.
     """
     import torch
 
     from replicate.rebalance import read_classes
     from replicate.shards import Dataset
-    from replicate.train import Batches
+    from replicate.train import PatchBatches
 
     data = Dataset(dataset_dir)
     table, weights = read_classes(dataset_dir, data.metadata["config_key"])
-    batches = Batches(data, "train", table)
-    x, f, y = batches.batch(batches.rows[:rows], torch.device("cpu"))
+    batches = PatchBatches(data, "train", table)
+    x, f, y = batches.batch(np.arange(patches), None, torch.device("cpu"))
     return x, f, y, torch.tensor(weights, dtype=torch.float32), table

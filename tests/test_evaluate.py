@@ -11,6 +11,7 @@ from replicate.evaluate import (
     foothold_regret,
     metrics_from_confusion,
     nominal_cell,
+    reweight_infeasible,
     rmse_per_map,
 )
 from replicate.labels import level_costs
@@ -80,3 +81,28 @@ def test_expected_levels_and_label_levels():
 def test_nominal_cell_is_the_standing_foot():
     i, j = nominal_cell((40, 40))
     assert (i, j) == (23, 27)  # x = +0.06 m, y = +0.15 m from the LF hip
+
+
+def test_feasibility_split_metrics_on_a_hand_worked_matrix():
+    # Classes 0, 1, 2 feasible (2 is the most expensive), 3 infeasible; rows true, columns pred.
+    cm = np.array(
+        [
+            [5, 1, 0, 0],  # 6 cheap cells: 5 right, 1 off by one
+            [0, 3, 0, 1],  # 4 cells: 3 right, 1 called infeasible (off by 2)
+            [0, 0, 2, 0],
+            [2, 0, 1, 7],  # 10 infeasible: 7 right, 2 as class 0 (cheap), 1 as class 2
+        ]
+    )
+    m = metrics_from_confusion(cm)
+    assert m.feasible_accuracy == pytest.approx(10 / 12)
+    assert m.feasible_rmse == pytest.approx(np.sqrt((1 * 1 + 1 * 4) / 12))
+    assert m.infeasible_recall == pytest.approx(7 / 10)
+    assert m.infeasible_precision == pytest.approx(7 / 8)
+    assert m.infeasible_as_cheap == pytest.approx(3 / 10)  # the cheapest feasible: 2 + 0 + 1
+    # Reweighted to a 20 % infeasible share: the infeasible row scaled, feasible rows kept in
+    # proportion, the total unchanged.
+    r = reweight_infeasible(cm, 0.2)
+    assert r.sum() == pytest.approx(cm.sum())
+    assert r[-1].sum() / r.sum() == pytest.approx(0.2)
+    np.testing.assert_allclose(r[:-1] / r[:-1].sum(), cm[:-1] / cm[:-1].sum())
+    assert metrics_from_confusion(r).infeasible_recall == pytest.approx(m.infeasible_recall)

@@ -20,6 +20,7 @@ from replicate.kinematics import (
 from replicate.kinematics.collision import max_filters
 from replicate.kinematics.model import JOINT_MIRROR, inverse_legs, robot_model
 from replicate.kinematics.workspace import workspace_grid
+from replicate.maps import grid
 
 #: SRDF "standing" pose per leg (HAA, HFE, KFE).
 STANDING = {
@@ -248,14 +249,12 @@ def test_flat_ground_at_standing_height_has_no_leg_collision():
     terms = kinematic_terms(flat, "LF")
     assert not terms.leg_collision.any()
     assert terms.reachable.mean() > 0.4
-    # The standing foot's cell is feasible and cheap; cells under the body are infeasible.
+    # The standing foot's cell is feasible and cheap.
     kin = leg_kinematics("LF")
     foot = kin.forward(np.array([STANDING["LF"]]))[0] - kin.hip
     i, j = (np.rint(foot[:2] / 0.02 + 19.5)).astype(int)
     cost = kinematic_cost(flat, "LF")
     assert np.isfinite(cost[i, j]) and cost[i, j] < 0.2
-    assert terms.body_collision[9, 12] and np.isinf(cost[9, 12])  # x = -0.21, y = -0.15: body
-    assert not terms.body_collision[0, 0]  # x = y = -0.39: behind the body's side
 
 
 def test_a_wall_in_front_of_the_shank_makes_the_cells_behind_it_collide():
@@ -265,7 +264,7 @@ def test_a_wall_in_front_of_the_shank_makes_the_cells_behind_it_collide():
     wall[(x > 0.10) & (x < 0.15), :] += 0.3
     before = kinematic_terms(flat, "LF")
     after = kinematic_terms(wall, "LF")
-    behind = (x > 0.17)[:, None] & before.reachable & ~before.body_collision
+    behind = (x > 0.17)[:, None] & before.reachable & ~before.self_collision
     assert behind.sum() > 20
     assert after.leg_collision[behind].all()
     cost = kinematic_cost(wall, "LF")
@@ -332,3 +331,53 @@ def test_shifted_max_filters_equal_scipy(rng):
     radii = np.array([0, 1, 2, 4])
     for r, out in zip(radii, max_filters(heights, radii), strict=True):
         np.testing.assert_array_equal(out, maximum_filter(heights, size=2 * r + 1, mode="nearest"))
+
+
+def test_self_collision_matches_pinocchio_and_coal_on_random_configurations():
+    """Independent reference: Pinocchio's collision model (coal) with the SRDF's disabled pairs
+    removed, the other legs at the standing pose, on random LF configurations within limits."""
+    from replicate.kinematics.collision import self_collision, self_collision_obstacles
+    from replicate.kinematics.model import JOINTS
+
+    model = robot_model()
+    full = pin.buildGeomFromUrdf(model, str(anymal_c_urdf()), pin.GeometryType.COLLISION)
+    full.addAllCollisionPairs()
+    srdf = anymal_c_urdf().parent.parent / "srdf" / "anymal.srdf"
+    pin.removeCollisionPairs(model, full, str(srdf))
+    geom = pin.GeometryModel()
+    for obj in full.geometryObjects:
+        geom.addGeometryObject(obj)
+    names = [obj.name for obj in full.geometryObjects]
+    for pair in full.collisionPairs:
+        if names[pair.first].startswith("LF_") != names[pair.second].startswith("LF_"):
+            geom.addCollisionPair(pair)
+    assert self_collision_obstacles("LF").names  # other legs' shapes; the SRDF clears the base
+    data, gdata = model.createData(), geom.createData()
+    q0 = pin.neutral(model)
+    for leg in LEGS:
+        for joint, value in zip(JOINTS, standing_pose(leg), strict=True):
+            q0[model.idx_qs[model.getJointId(f"{leg}_{joint}")]] = value
+    cols = [model.idx_qs[model.getJointId(f"LF_{joint}")] for joint in JOINTS]
+    kin = LegKinematics("LF")
+    q = np.random.default_rng(1).uniform(kin.lower_limits, kin.upper_limits, (6000, 3))
+    reference = np.empty(len(q), dtype=bool)
+    for n, angles in enumerate(q):
+        config = q0.copy()
+        config[cols] = angles
+        reference[n] = pin.computeCollisions(model, data, geom, gdata, config, True)
+    ours = self_collision(kin, q)
+    assert reference.sum() >= 10  # the sample does reach the other legs
+    np.testing.assert_array_equal(ours, reference)
+    assert not self_collision(kin, standing_pose("LF")[None])[0]
+
+
+def test_footholds_under_the_body_are_feasible_unless_the_leg_hits_something():
+    """No body-footprint mask: on flat ground at standing height, cells under the base that the
+    leg reaches without a collision are feasible (the SRDF lets LF never touch the base)."""
+    flat = np.full((40, 40), -0.54)
+    terms = kinematic_terms(flat, "LF", 0.02)
+    x, y = grid((40, 40), 0.02)
+    under = (x + leg_kinematics("LF").hip[0] < 0.29) & (y + leg_kinematics("LF").hip[1] < 0.07)
+    assert (terms.feasible & under).sum() > 20
+    assert not terms.self_collision.any()
+    assert terms.feasible.mean() > 0.5

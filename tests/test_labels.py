@@ -16,6 +16,8 @@ from replicate.labels import (
     LabelSpec,
     infeasible_share,
     level_costs,
+    levels_per_class,
+    levels_per_metre,
     quantise,
     scale,
 )
@@ -60,3 +62,15 @@ def test_labels_are_the_rounded_oracle_cost_map():
         expected = np.where(np.isfinite(levels), np.rint(levels), INFEASIBLE)
         np.testing.assert_array_equal(expected, label)
     assert (labels == INFEASIBLE).any() and (labels < INFEASIBLE).any()
+
+
+def test_alpha_d_is_read_in_classes_per_metre():
+    """The paper's 35 per metre on the class-index scale: 16 feasible classes share the 255
+    feasible levels, so one class is 15.94 levels and 35 classes per metre 558 levels per metre."""
+    assert levels_per_class(17) == pytest.approx(255 / 16)
+    assert levels_per_metre(35.0) == pytest.approx(35 * 255 / 16)
+    assert levels_per_metre(35.0, n_classes=9) == pytest.approx(35 * 255 / 8)
+    with pytest.raises(ValueError, match="alpha_d"):
+        levels_per_metre(float("nan"))
+    planner = OraclePlanner()
+    assert planner.alpha_d == 35.0 and planner.alpha_d_levels == pytest.approx(557.8125)

@@ -98,12 +98,15 @@ def test_notebooks_02_to_06_smoke_run_build_train_evaluate_and_walk(tmp_path):
     assert (figures / "table1.csv").read_text().startswith(",Raw dataset")
     training = json.loads((figures / "04_training.json").read_text())
     assert training["network"]["parameters"] == 2_067_934
-    assert training["training"]["epochs_run"] == 2
+    assert training["training"]["steps_run"] == 24
+    assert training["training"]["stop_reason"] == "steps"
     assert (root / "data" / "smoke" / "model" / "best.pt").is_file()
     network = json.loads((figures / "05_rmse_heatmap.json").read_text())["network"]
     for key in ("parameters", "test", "rmse_by_foot", "regret"):
         assert key in network
-    assert set(network["test"]) == {"accuracy", "rmse", "within_one", "miou"}
+    assert {"accuracy", "rmse", "within_one", "miou", "feasible_rmse"} <= set(network["test"])
+    assert {"infeasible_recall", "infeasible_as_cheap"} <= set(network["released_reweighted"])
+    assert set(dataset["infeasible_causes"]) >= {"outside_workspace", "self_collision"}
     assert len(network["rmse_by_foot"]) == 25
     assert sum(f["trained"] for f in network["rmse_by_foot"]) == 13
     assert set(network["regret"]) == {"ball", "flat", "soft"}

@@ -8,7 +8,7 @@ import torch
 
 from replicate.cost import distance_cost, smooth_cost
 from replicate.foot import BALL, FLAT, SOFT, FootShape
-from replicate.labels import LabelSpec
+from replicate.labels import LabelSpec, levels_per_metre
 from replicate.maps import cell_position, position_cell
 from replicate.model import FootholdNet
 from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
@@ -72,7 +72,8 @@ def test_oracle_chooses_the_argmin_of_its_own_cost_map():
     oracle = OraclePlanner(LabelSpec(cost_range=(0.0, 5.0)))
     for foot in (BALL, FLAT, SOFT):
         choice = oracle.plan(h, (23, 27), foot)
-        total = smooth_cost(choice.cost_map, 5) + distance_cost((40, 40), (23, 27), 35.0, RES)
+        alpha = levels_per_metre(35.0)  # 35 classes per metre on the label scale
+        total = smooth_cost(choice.cost_map, 5) + distance_cost((40, 40), (23, 27), alpha, RES)
         assert choice.index == np.unravel_index(np.argmin(total), total.shape)
         assert choice.cost == pytest.approx(total.min())
         assert np.isfinite(choice.cost_map[choice.index])
@@ -111,15 +112,17 @@ def test_cnn_planner_agrees_with_the_oracle_on_a_flat_map(small_dataset):
     from replicate.shards import Dataset
     from replicate.train import weighted_loss
 
-    x, f, y, weights, table = training_batch(small_dataset, 64)
+    x, f, y, weights, table = training_batch(small_dataset, 5)
     data = Dataset(small_dataset)
     torch.manual_seed(0)
     model = FootholdNet(num_classes=table.n_classes, dropout=0.0)
     optimiser = torch.optim.AdamW(model.parameters(), lr=2e-3)
+    feet = f.shape[1]
     for step in range(60):
-        k = slice(8 * (step % 8), 8 * (step % 8) + 8)
+        k = step % len(x)
         optimiser.zero_grad()
-        weighted_loss(model(x[k], f[k]), y[k], weights, ordinal=False).backward()
+        logits = model.forward_grouped(x[k : k + 1], f[k : k + 1])
+        weighted_loss(logits, y[k * feet : (k + 1) * feet], weights, ordinal=False).backward()
         optimiser.step()
     cnn = CnnPlanner(model, table)
     oracle = OraclePlanner(data.label_spec)

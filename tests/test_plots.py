@@ -113,7 +113,7 @@ def _kinematic_maps() -> dict:
     reasons = {
         "outside_workspace": rng.random((N, N)) < 0.2,
         "leg_collision": rng.random((N, N)) < 0.1,
-        "under_body": np.zeros((N, N), dtype=bool),
+        "self_collision": np.zeros((N, N), dtype=bool),
     }
     cost = np.where(reasons["outside_workspace"] | reasons["leg_collision"], np.inf, 0.5)
     return {"flat": (_patch(), cost, reasons), "no reasons": (_patch(), cost, {})}

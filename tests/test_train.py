@@ -18,10 +18,23 @@ from replicate.foot import training_feet
 from replicate.model import FootholdNet
 from replicate.planner import OraclePlanner
 from replicate.shards import Dataset
-from replicate.train import TrainConfig, stop_reason, train, weighted_loss
+from replicate.train import (
+    TrainConfig,
+    learning_rate_factor,
+    stop_reason,
+    train,
+    weighted_loss,
+)
 
 TINY = TrainConfig(
-    train_epochs=2, batch_size=8, train_rows_per_epoch=16, train_minutes=0.0, lr_schedule="cosine"
+    train_steps=4,
+    patches_per_batch=2,
+    feet_per_patch=4,
+    warmup_steps=1,
+    validation_every=2,
+    validation_patches=2,
+    channels_last=False,
+    train_bf16=False,
 )
 
 
@@ -41,16 +54,25 @@ def test_weighted_loss_is_eq11_with_the_ordinal_factor():
     assert torch.isclose(weighted_loss(two, y, weights, ordinal=True), expected)
 
 
-def test_stop_reason_is_epochs_then_patience_then_time():
-    config = TrainConfig(train_epochs=10, early_stopping_patience=3, train_minutes=1.0)
+def test_stop_reason_is_steps_then_patience_then_time():
+    config = TrainConfig(train_steps=10, early_stopping_patience=3, train_minutes=1.0)
     assert stop_reason(0, stale=0, elapsed_s=10.0, config=config) is None
-    assert stop_reason(9, stale=0, elapsed_s=10.0, config=config) == "epochs"
+    assert stop_reason(9, stale=0, elapsed_s=10.0, config=config) == "steps"
     assert stop_reason(4, stale=2, elapsed_s=10.0, config=config) is None
     assert stop_reason(4, stale=3, elapsed_s=10.0, config=config) == "early stopping"
     assert stop_reason(4, stale=0, elapsed_s=59.9, config=config) is None
     assert stop_reason(4, stale=0, elapsed_s=60.0, config=config) == "time budget"
-    unlimited = replace(config, train_minutes=0.0)
-    assert stop_reason(4, stale=0, elapsed_s=1e9, config=unlimited) is None
+    unlimited = replace(config, train_minutes=0.0, early_stopping_patience=0)
+    assert stop_reason(4, stale=99, elapsed_s=1e9, config=unlimited) is None
+
+
+def test_learning_rate_warms_up_then_anneals_to_zero_at_the_budget():
+    config = TrainConfig(train_steps=1000, warmup_steps=100)
+    factors = np.array([learning_rate_factor(s, config) for s in range(1000)])
+    assert factors[0] == pytest.approx(1 / 101) and factors[99] == pytest.approx(100 / 101)
+    assert factors[100] == pytest.approx(1.0) and np.all(np.diff(factors[100:]) <= 0)
+    assert factors[-1] < 1e-4  # every run ends annealed
+    assert learning_rate_factor(500, replace(config, lr_schedule="constant")) == 1.0
 
 
 def test_train_config_takes_the_profiles_fields():
@@ -58,36 +80,74 @@ def test_train_config_takes_the_profiles_fields():
 
     profile = get_profile("smoke")
     config = TrainConfig.from_profile(profile)
-    assert config.train_epochs == profile.train_epochs
+    assert config.train_steps == profile.train_steps
     assert config.early_stopping_patience == profile.early_stopping_patience
-    assert config.train_rows_per_epoch == profile.train_rows_per_epoch
+    assert config.patches_per_batch == profile.patches_per_batch
     assert config.dropout == profile.dropout
 
 
+def test_the_grouped_forward_is_the_per_row_forward(small_dataset):
+    """Running the encoder once per patch is the same function as running it per row."""
+    x, f, _, _, table = training_batch(small_dataset, 3)  # 3 patches, all their feet
+    torch.manual_seed(0)
+    model = FootholdNet(num_classes=table.n_classes).eval()
+    with torch.no_grad():
+        grouped = model.forward_grouped(x, f)
+        rows = model(x.repeat_interleave(f.shape[1], dim=0), f.reshape(-1, 2))
+    torch.testing.assert_close(grouped, rows, atol=1e-5, rtol=1e-5)
+    with torch.no_grad():
+        channels_last = model.to(memory_format=torch.channels_last).forward_grouped(
+            x.contiguous(memory_format=torch.channels_last), f
+        )
+    torch.testing.assert_close(channels_last, rows, atol=1e-4, rtol=1e-4)
+
+
+def test_bf16_autocast_loss_matches_float32(small_dataset):
+    x, f, y, weights, table = training_batch(small_dataset, 3)
+    torch.manual_seed(0)
+    model = FootholdNet(num_classes=table.n_classes).eval()
+    with torch.no_grad():
+        full = weighted_loss(model.forward_grouped(x, f), y, weights)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            half = weighted_loss(model.forward_grouped(x, f), y, weights)
+    assert float(half) == pytest.approx(float(full), rel=0.03)
+
+
+def test_the_distance_term_is_the_expected_squared_class_distance():
+    logits = torch.tensor([[[[0.0]], [[1.0]], [[2.0]]]])  # (1, 3, 1, 1)
+    target = torch.tensor([[[0]]])
+    weights = torch.ones(3)
+    p = torch.softmax(logits, 1)[0, :, 0, 0]
+    expected = float(p[1] * 1 + p[2] * 4)
+    plain = float(weighted_loss(logits, target, weights, ordinal=False))
+    both = float(weighted_loss(logits, target, weights, ordinal=False, distance=0.5))
+    assert both - plain == pytest.approx(0.5 * expected)
+
+
 def test_a_tiny_overfit_halves_the_loss(small_dataset):
-    x, f, y, weights, table = training_batch(small_dataset, 16)
+    x, f, y, weights, table = training_batch(small_dataset, 2)
     torch.manual_seed(0)
     model = FootholdNet(num_classes=table.n_classes, dropout=0.0)
     optimiser = torch.optim.AdamW(model.parameters(), lr=2e-3)
     losses = []
     for _ in range(80):
         optimiser.zero_grad()
-        loss = weighted_loss(model(x, f), y, weights)
+        loss = weighted_loss(model.forward_grouped(x, f), y, weights)
         loss.backward()
         optimiser.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
     assert min(losses[-5:]) < 0.5 * losses[0]
 
 
 def test_checkpoint_round_trip_and_resume_equal_an_uninterrupted_run(small_dataset, tmp_path):
     straight = train(small_dataset, tmp_path / "a", TINY, device="cpu", progress=False)
-    train(small_dataset, tmp_path / "b", TINY, device="cpu", progress=False, stop_after_epochs=1)
+    train(small_dataset, tmp_path / "b", TINY, device="cpu", progress=False, stop_after_steps=2)
     first = load_checkpoint(tmp_path / "b" / "last.pt")
-    assert first["epoch"] == 0 and not first["finished"]
+    assert first["step"] == 1 and not first["finished"]
     train(small_dataset, tmp_path / "b", TINY, device="cpu", progress=False, resume=True)
     a = load_checkpoint(tmp_path / "a" / "last.pt")
     b = load_checkpoint(tmp_path / "b" / "last.pt")
-    assert a["epoch"] == b["epoch"] == 1
+    assert a["step"] == b["step"] == 3 and a["stop_reason"] == "steps"
     for key, value in a["model_state"].items():
         assert torch.equal(value, b["model_state"][key]), key
     assert [h["val_loss"] for h in a["history"]] == [h["val_loss"] for h in b["history"]]
@@ -108,7 +168,7 @@ def test_checkpoint_round_trip_and_resume_equal_an_uninterrupted_run(small_datas
         levels = oracle.cost_map(elevation.astype(np.float32), foot)
         expected = np.where(np.isfinite(levels), np.rint(levels), 255)
         np.testing.assert_array_equal(expected, label)
-    assert (tmp_path / "a" / "history.csv").read_text().startswith("epoch,train_loss")
+    assert (tmp_path / "a" / "history.csv").read_text().startswith("step,epoch,train_loss")
     # Another config never resumes a run silently.
     with pytest.raises(ValueError, match="another dataset or config"):
         train(
@@ -127,7 +187,7 @@ class _Foreign:
 
 def test_corrupt_or_foreign_checkpoints_give_a_clear_error(small_dataset, tmp_path):
     good = train(
-        small_dataset, tmp_path / "m", replace(TINY, train_epochs=1), device="cpu", progress=False
+        small_dataset, tmp_path / "m", replace(TINY, train_steps=2), device="cpu", progress=False
     )
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(good.read_bytes()[:1000])
@@ -149,14 +209,15 @@ def test_corrupt_or_foreign_checkpoints_give_a_clear_error(small_dataset, tmp_pa
 
 def test_torchrun_data_parallel_trains_in_step_on_two_processes(small_dataset, tmp_path):
     """Under torchrun (gloo on the CPU) both processes end with the same weights, rank 0 writes
-    the checkpoints, and the run is the configured number of epochs."""
+    the checkpoints, and the run is the configured number of steps."""
     script = tmp_path / "ddp.py"
     script.write_text(
         "import hashlib, os, sys, torch\n"
         "from replicate.checkpoint import load_checkpoint\n"
         "from replicate.train import TrainConfig, train\n"
         "cfg = TrainConfig(\n"
-        "    train_epochs=2, batch_size=4, train_rows_per_epoch=16, train_minutes=0.0\n"
+        "    train_steps=2, patches_per_batch=1, feet_per_patch=3, warmup_steps=0,\n"
+        "    validation_every=1, validation_patches=1, channels_last=False\n"
         ")\n"
         "best = train(sys.argv[1], sys.argv[2], cfg, device='cpu', progress=False)\n"
         "state = load_checkpoint(os.path.join(sys.argv[2], 'last.pt'))['model_state']\n"
@@ -176,5 +237,5 @@ def test_torchrun_data_parallel_trains_in_step_on_two_processes(small_dataset, t
     assert done.returncode == 0, done.stderr[-2000:]
     assert (out / "rank0").read_text() == (out / "rank1").read_text()
     state = load_checkpoint(out / "last.pt")
-    assert state["epoch"] == 1 and state["finished"]
+    assert state["step"] == 1 and state["finished"]
     assert len((out / "history.csv").read_text().splitlines()) == 3

@@ -22,7 +22,14 @@ from replicate.shards import CorruptShard, Dataset, write_shard
 from replicate.train import TrainConfig, train
 
 TINY = TrainConfig(
-    train_epochs=1, batch_size=8, train_rows_per_epoch=16, train_minutes=0.0, dropout=0.0
+    train_steps=2,
+    patches_per_batch=2,
+    feet_per_patch=4,
+    warmup_steps=0,
+    validation_every=2,
+    validation_patches=2,
+    channels_last=False,
+    train_bf16=False,
 )
 
 
@@ -83,7 +90,7 @@ def test_a_wrong_checksum_in_the_metadata_blames_the_metadata_not_the_shard(data
 
 def test_non_finite_losses_stop_training_with_epoch_and_step(dataset, tmp_path):
     config = replace(TINY, learning_rate=1e30, weight_decay=0.0)
-    with pytest.raises(FloatingPointError, match=r"epoch 1, step \d+"):
+    with pytest.raises(FloatingPointError, match=r"at step \d+ \(epoch 1\)"):
         train(dataset, tmp_path / "model", config, device="cpu", progress=False)
     assert not (tmp_path / "model" / "best.pt").exists()
 

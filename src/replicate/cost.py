@@ -35,7 +35,9 @@ from scipy.ndimage import uniform_filter
 from replicate.foot import FootShape
 from replicate.maps import check_elevation, check_resolution
 
-#: eq. 2's weight [levels per metre] on the 0-255 label scale (the paper's alpha_d = 35).
+#: eq. 2's weight, the paper's alpha_d = 35, read as [classes per metre]: the network outputs
+#: class indices, so a foothold one metre away costs 35 classes. On the 0-255 label scale the
+#: planners use it times the levels per class (:func:`replicate.labels.levels_per_metre`).
 ALPHA_D = 35.0
 #: [cells] side of the moving average applied to a cost map before the argmin (paper: 5 x 5).
 SMOOTHING = 5

@@ -65,7 +65,7 @@ from replicate.shards import (
 from replicate.storage import atomic_write_json, package_versions, read_json
 from replicate.terrain import world_map
 
-DATASET_VERSION = 1  # bump when the synthesis changes
+DATASET_VERSION = 2  # bump when the synthesis changes (2: self-collision, hip heights)
 
 
 @dataclass(frozen=True)
@@ -81,8 +81,8 @@ class DatasetConfig:
     unseen_patches: int = 200  # patches labelled for the unseen feet
     shard_patches: int = 100
     calibration_patches: int = 200
-    hip_height_min: float = 0.42  # [m] hip above the patch's ground, lower end
-    hip_height_max: float = 0.60  # [m] upper end
+    hip_height_min: float = 0.44  # [m] hip above the patch's ground, lower end
+    hip_height_max: float = 0.56  # [m] upper end
     alpha_k: float = 1.0
     alpha_e: float = 1.0
     leg: str = "LF"
@@ -260,6 +260,22 @@ def build_shard(
     return arrays
 
 
+def infeasible_causes(patches: np.ndarray, config: DatasetConfig) -> dict[str, float]:
+    """The share of all cells of ``patches (N, 40, 40)`` that are infeasible for each reason of
+    :meth:`replicate.kinematics.KinematicTerms.reasons` (missing data, outside the workspace,
+    self-collision, leg-terrain collision), and in all."""
+    from replicate.kinematics import kinematic_terms
+
+    totals: dict[str, float] = {}
+    for patch in patches:
+        terms = kinematic_terms(np.asarray(patch, np.float32), config.leg, config.resolution)
+        for reason, mask in terms.reasons().items():
+            totals[reason] = totals.get(reason, 0.0) + float(mask.sum())
+        totals["infeasible"] = totals.get("infeasible", 0.0) + float((~terms.feasible).sum())
+    cells = max(np.size(patches), 1)
+    return {reason: count / cells for reason, count in totals.items()}
+
+
 # ----------------------------------------------------------------------------- workers
 def _calibrate_task(config: DatasetConfig) -> LabelSpec:
     return calibrate(config)
@@ -295,7 +311,7 @@ def synthesize(
     or interrupted: a temporary folder is discarded) are built. A corrupt shard raises
     :class:`CorruptShard` with the command that rebuilds it (``rebuild=[name]``).
     """
-    from tqdm.auto import tqdm
+    from replicate.progress import progress_bar
 
     out_dir = Path(out_dir) if out_dir is not None else data_dir(config.profile) / "dataset"
     shard_dir = out_dir / "shards"
@@ -336,16 +352,18 @@ def synthesize(
             verify_shard(out_dir, name, recorded, config.profile)
             digests[name] = recorded
         rows_per = {n: _shard_rows(config, n) for n in names}
-        bar = tqdm(
+        bar = progress_bar(
             total=sum(rows_per.values()),
             initial=sum(rows_per[n] for n in digests),
             unit="map",
             desc=f"labelled maps ({config.profile})",
             disable=not progress,
+            postfix=f"shards {len(digests)}/{len(names)}",
         )
         tasks = [(config, name, spec, str(shard_dir)) for name in todo]
         for name, digest, rows in pool.map(_shard_task, tasks):
             digests[name] = digest
+            bar.set_postfix_str(f"shards {len(digests)}/{len(names)}", refresh=False)
             bar.update(rows)
         bar.close()
 

@@ -35,6 +35,7 @@ from replicate.cost import (
 )
 from replicate.foot import FootShape
 from replicate.kinematics import kinematic_cost
+from replicate.labels import levels_per_metre
 from replicate.maps import position_cell
 from replicate.model import FootholdNet
 from replicate.rebalance import ClassTable
@@ -43,10 +44,17 @@ from replicate.shards import ShardArrays
 
 @dataclass(frozen=True)
 class ClassMetrics:
+    """Class metrics of a confusion matrix whose last class is the infeasible one."""
+
     accuracy: float
     within_one: float
     miou: float
     rmse: float  # eq. 13, class units
+    feasible_accuracy: float  # accuracy on cells whose truth is feasible
+    feasible_rmse: float  # eq. 13 on cells whose truth is feasible
+    infeasible_recall: float  # truly infeasible cells predicted infeasible
+    infeasible_precision: float  # cells predicted infeasible that truly are
+    infeasible_as_cheap: float  # truly infeasible cells predicted in the 4 cheapest classes
 
     def as_dict(self) -> dict[str, float]:
         return {
@@ -54,7 +62,16 @@ class ClassMetrics:
             "rmse": self.rmse,
             "within_one": self.within_one,
             "miou": self.miou,
+            "feasible_accuracy": self.feasible_accuracy,
+            "feasible_rmse": self.feasible_rmse,
+            "infeasible_recall": self.infeasible_recall,
+            "infeasible_precision": self.infeasible_precision,
+            "infeasible_as_cheap": self.infeasible_as_cheap,
         }
+
+
+#: The cheapest classes: an infeasible cell predicted in one of them is the error a robot pays.
+CHEAP_CLASSES = 4
 
 
 def confusion_matrix(true: np.ndarray, pred: np.ndarray, n_classes: int) -> np.ndarray:
@@ -63,8 +80,13 @@ def confusion_matrix(true: np.ndarray, pred: np.ndarray, n_classes: int) -> np.n
     return np.bincount(index, minlength=n_classes * n_classes).reshape(n_classes, n_classes)
 
 
+def _ratio(num: float, den: float) -> float:
+    return float(num / den) if den > 0 else float("nan")
+
+
 def metrics_from_confusion(cm: np.ndarray) -> ClassMetrics:
-    """Accuracy, within-one, mean IoU (classes present in truth or prediction) and RMSE.
+    """Accuracy, within-one, mean IoU (classes present in truth or prediction), RMSE, and the
+    same split by the truth's feasibility (the last class is the infeasible one).
 
     The RMSE is eq. 13 when every map has the same number of cells (ours and the paper's: 1,600).
     """
@@ -74,12 +96,34 @@ def metrics_from_confusion(cm: np.ndarray) -> ClassMetrics:
     tp = np.diag(cm)
     union = cm.sum(0) + cm.sum(1) - tp
     present = union > 0
+    feasible = cm[:-1]  # rows whose truth is feasible
+    fi, fj = i[:-1], j[:-1]
+    last = cm.shape[0] - 1
     return ClassMetrics(
         accuracy=float(tp.sum() / total),
         within_one=float(cm[np.abs(i - j) <= 1].sum() / total),
         miou=float((tp[present] / union[present]).mean()),
         rmse=float(np.sqrt((cm * (i - j) ** 2).sum() / total)),
+        feasible_accuracy=_ratio(tp[:-1].sum(), feasible.sum()),
+        feasible_rmse=float(np.sqrt(_ratio((feasible * (fi - fj) ** 2).sum(), feasible.sum()))),
+        infeasible_recall=_ratio(cm[last, last], cm[last].sum()),
+        infeasible_precision=_ratio(cm[last, last], cm[:, last].sum()),
+        infeasible_as_cheap=_ratio(cm[last, : min(CHEAP_CLASSES, last)].sum(), cm[last].sum()),
     )
+
+
+def reweight_infeasible(cm: np.ndarray, share: float) -> np.ndarray:
+    """The confusion matrix with its infeasible-truth row rescaled so that truly infeasible cells
+    are ``share`` of all, the feasible rows keeping their proportions (to compare two models
+    whose test sets differ in their infeasible share)."""
+    cm = np.asarray(cm, dtype=np.float64)
+    if not 0 < share < 1:
+        raise ValueError(f"share must be in (0, 1), got {share}")
+    out = cm.copy()
+    total = cm.sum()
+    out[:-1] *= (1 - share) * total / cm[:-1].sum()
+    out[-1] *= share * total / cm[-1].sum()
+    return out
 
 
 def rmse_per_map(true: np.ndarray, pred: np.ndarray) -> float:
@@ -152,6 +196,30 @@ def evaluate_by_foot(
     return total, results
 
 
+def predict_grouped(
+    model: FootholdNet, inputs: np.ndarray, feet: np.ndarray, chunk_rows: int = 512
+) -> np.ndarray:
+    """Predicted classes ``(F, P, 40, 40)`` uint8 of every foot ``feet (F, 2)`` on every patch
+    ``inputs (P, 40, 40)``; the encoder runs once per patch (``forward_grouped``)."""
+    model.eval()
+    device = next(model.parameters()).device
+    feet_t = torch.as_tensor(np.asarray(feet, np.float32), device=device)
+    n_feet = len(feet_t)
+    per_chunk = max(1, chunk_rows // n_feet)
+    out = np.empty((n_feet, len(inputs), *np.shape(inputs)[1:]), dtype=np.uint8)
+    with torch.inference_mode():
+        for start in range(0, len(inputs), per_chunk):
+            x = torch.from_numpy(np.asarray(inputs[start : start + per_chunk], np.float32))
+            x = x[:, None].to(device)
+            f = feet_t[None].expand(len(x), n_feet, 2)
+            logits = model.forward_grouped(x, f)  # (P * F, C, H, W), patch by patch
+            classes = logits.argmax(dim=1).to(torch.uint8).cpu().numpy()
+            out[:, start : start + len(x)] = np.swapaxes(
+                classes.reshape(len(x), n_feet, *classes.shape[1:]), 0, 1
+            )
+    return out
+
+
 def sweep_rmse(
     model: FootholdNet,
     patches: np.ndarray,
@@ -159,14 +227,12 @@ def sweep_rmse(
     table: ClassTable,
     labeller,
 ) -> np.ndarray:
-    """RMSE (eq. 13) of each foot on the same patches, labels from ``labeller(patch, feet)``."""
+    """RMSE (eq. 13) of each foot on the same patches, labels from ``labeller(patch, feet)``
+    (``(F, 40, 40)`` levels per patch): the 25 grid feet of Fig. 8 and the finer sweep alike, so
+    that the error between feet is not confused with the sampling of patches."""
     labels = np.stack([labeller(p, feet) for p in patches], axis=1)  # (F, P, 40, 40)
-    out = np.empty(len(feet))
-    for k, foot in enumerate(feet):
-        foot_rows = np.tile(np.array([[foot.cp, foot.cr]], np.float32), (len(patches), 1))
-        pred = predict(model, patches, foot_rows)
-        out[k] = rmse_per_map(table.to_classes(labels[k]), pred)
-    return out
+    pred = predict_grouped(model, patches, np.array([[f.cp, f.cr] for f in feet]))
+    return np.array([rmse_per_map(table.to_classes(labels[k]), pred[k]) for k in range(len(feet))])
 
 
 # ----------------------------------------------------------------------------- regret
@@ -198,8 +264,11 @@ def foothold_regret(
     resolution: float = 0.02,
     alpha_d: float = ALPHA_D,
     smoothing: int = SMOOTHING,
+    n_classes: int = 17,
 ) -> Regret:
-    """Regret of choosing by ``network`` cost maps instead of ``analytic`` ones, ``(N, H, W)``."""
+    """Regret of choosing by ``network`` cost maps instead of ``analytic`` ones, ``(N, H, W)``,
+    both on the label scale; ``alpha_d`` [classes per metre] as the planners read it."""
+    alpha_d = levels_per_metre(alpha_d, n_classes)
     regret, gap, feasible = [], [], []
     for a, b in zip(analytic, network, strict=True):
         total_a = foothold_total(a, nominal, alpha_d, resolution, smoothing)

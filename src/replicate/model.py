@@ -9,9 +9,14 @@ score per cost class; a one-step mean-field (MRF) head smooths the class scores 
 count (a test).
 
 Conventions of the port: every convolution has a bias (as Keras layers do), BatchNorm momentum
-0.7 in the Keras sense (PyTorch ``momentum = 0.3``) and ``eps = 1e-3``, dropout in the encoder's
-non-bottleneck blocks only. Heights are normalised inside the model,
+0.7 in the Keras sense (PyTorch ``momentum = 0.3``) and ``eps = 1e-3``, element-wise dropout (as
+Keras' ``Dropout``) in the encoder's non-bottleneck blocks only, the MRF co-occurrence kernel
+initialised to zeros (as theirs). Heights are normalised inside the model,
 ``(h - height_offset) / height_scale``, so a checkpoint's config carries its own normalisation.
+
+The encoder does not see the foot: :meth:`FootholdNet.forward_grouped` runs it once per patch
+and shares its latent among that patch's feet (the same function as :meth:`FootholdNet.forward`
+on the repeated rows, a test), which is how training spends most of its multiply-adds once.
 """
 
 from __future__ import annotations
@@ -67,7 +72,7 @@ class NonBottleneck1D(nn.Module):
         self.conv3 = nn.Conv2d(channels, channels, (3, 1), padding=(d, 0), dilation=(d, 1))
         self.conv4 = nn.Conv2d(channels, channels, (1, 3), padding=(0, d), dilation=(1, d))
         self.bn2 = _bn(channels)
-        self.dropout = nn.Dropout2d(dropout) if dropout > 0 else nn.Identity()
+        self.dropout = nn.Dropout(dropout) if dropout > 0 else nn.Identity()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:  # shape preserved
         y = F.elu(self.conv1(x))
@@ -109,7 +114,6 @@ class MeanFieldHead(nn.Module):
     def __init__(self, num_classes: int) -> None:
         super().__init__()
         self.compatibility = nn.Parameter(torch.zeros(num_classes, num_classes, 3, 3))
-        nn.init.kaiming_uniform_(self.compatibility, a=5**0.5)
         self.register_buffer("off_diagonal", 1.0 - torch.eye(num_classes)[:, :, None, None])
         self.out = nn.Conv2d(num_classes, num_classes, 1)
 
@@ -153,11 +157,28 @@ class FootholdNet(nn.Module):
     def forward(self, elevation: torch.Tensor, foot: torch.Tensor) -> torch.Tensor:
         if not torch.jit.is_tracing():
             self._check_inputs(elevation, foot)
-        x = (elevation - self.config.height_offset) / self.config.height_scale
-        latent = self.encoder(x)  # (B, 128, 5, 5)
+        return self.decode(self.encode(elevation), foot)
+
+    def encode(self, elevation: torch.Tensor) -> torch.Tensor:
+        """The foot-independent latent ``(B, 128, 5, 5)`` of patches ``(B, 1, 40, 40)``."""
+        return self.encoder((elevation - self.config.height_offset) / self.config.height_scale)
+
+    def decode(self, latent: torch.Tensor, foot: torch.Tensor) -> torch.Tensor:
+        """Class logits ``(B, C, 40, 40)`` of latents ``(B, 128, 5, 5)`` and feet ``(B, 2)``."""
         feet = [self.shape(foot[:, k]) for k in range(2)]  # 2 x (B, 1, 5, 5), shared weights
         scores = self.decoder(torch.cat([latent, *feet], dim=1))  # (B, C, 40, 40)
         return self.head(scores)
+
+    def forward_grouped(self, elevation: torch.Tensor, feet: torch.Tensor) -> torch.Tensor:
+        """Logits ``(P * F, C, 40, 40)`` of ``P`` patches ``(P, 1, 40, 40)``, each with ``F`` feet
+        ``(P, F, 2)``: the encoder runs once per patch, rows ordered patch by patch."""
+        if feet.ndim != 3 or feet.shape[0] != elevation.shape[0] or feet.shape[2] != 2:
+            raise ValueError(
+                f"feet must be (P, F, 2) for {elevation.shape[0]} patches, got {tuple(feet.shape)}"
+            )
+        self._check_inputs(elevation, feet[:, 0])
+        latent = self.encode(elevation).repeat_interleave(feet.shape[1], dim=0)
+        return self.decode(latent, feet.reshape(-1, 2))
 
     def _check_inputs(self, elevation: torch.Tensor, foot: torch.Tensor) -> None:
         n = self.config.patch_cells

@@ -83,6 +83,7 @@ RESULTS = {
     + ", ".join(
         f"{RELEASED_MODEL[k]:.3f}" for k in ("accuracy", "rmse", "within_one", "miou")
     ),  # the authors' release
+    "test_feasibility": "not reported",  # the paper gives the overall metrics only
     "fig8": f"RMSE < {RMSE_BOUND:.0f} class over the design space",  # Sec. VII-A, Fig. 8
     "latency_cnn": (
         f"{LATENCY_MS['cnn_per_map']} ms for {LATENCY_MS['candidates']:,} candidates (onboard)"

@@ -8,6 +8,14 @@ papermill; the executed copy goes to ``runs/<profile>/``, its figures and its nu
 (``<notebook>.json``) to ``figures/<profile>/``. After each notebook the numbers are merged into
 ``figures/<profile>/results.json``, with each notebook's wall time under ``notebook_seconds``.
 
+While a notebook runs, its long steps' progress reaches this runner's output: the kernels get
+``REPLICATE_PROGRESS=plain`` (:mod:`replicate.progress`: one ``[progress]`` line per refresh, at
+most and at least every ``REPLICATE_PROGRESS_INTERVAL`` seconds, no carriage returns), and
+papermill's ``stderr_file`` hands the kernel's stderr to :class:`KernelStderr`, which prints the
+progress lines and warnings, each labelled with the notebook; everything else a notebook prints
+(tables, DataFrames) stays in its executed copy. At the end the runner prints the results table
+(ours beside the paper's), the wall time per notebook and where the outputs are.
+
 A failing notebook stops the run with a message that names the notebook, the failing cell and
 the executed copy to open; the outputs of the notebooks before it are kept.
 """
@@ -17,6 +25,8 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -27,12 +37,18 @@ from typing import Any
 from replicate.environ import temporary_environ
 from replicate.paths import data_dir, figures_dir, notebooks_dir, project_root, runs_dir
 from replicate.profiles import PROFILES, as_dict, get_profile
-from replicate.results import RESULTS_MD, write_results_md
+from replicate.progress import PREFIX
+from replicate.results import RESULTS_MD, ROWS, lookup, write_results_md
 from replicate.storage import atomic_write_json, read_json
 
 RESULTS_FILE = "results.json"
 KEYS_FILE = "pipeline_keys.json"  # per profile, in data/<profile>/
 PACKAGE_DIR = Path(__file__).resolve().parent  # the replicate package, part of every key
+
+
+def say(line: str) -> None:
+    """Print a line at once (stdout is block-buffered when it is a pipe, as in a CI log)."""
+    print(line, flush=True)
 
 
 class NotebookFailed(RuntimeError):
@@ -98,17 +114,58 @@ def notebook_parameters(path: Path, profile_name: str) -> dict[str, Any]:
     return params
 
 
+#: A warning or error line a kernel writes to stderr (``UserWarning: ...``, ``RuntimeError: ...``).
+_WARNING = re.compile(r"\b[A-Z]\w*(Warning|Error)\b:")
+
+
+class KernelStderr:
+    """papermill's ``stderr_file``: of a kernel's stderr, passes the :mod:`replicate.progress`
+    lines (prefix removed) and warning / error lines to ``log``, each after ``label``; drops the
+    rest (e.g. pybullet's banner). Text arrives in pieces; a line is passed once it is complete."""
+
+    def __init__(self, log: Callable[[str], None], label: str) -> None:
+        self.log, self.label, self._partial = log, label, ""
+
+    def write(self, text: str) -> int:
+        *lines, self._partial = re.split(r"[\r\n]", self._partial + text)
+        for line in lines:
+            self._emit(line)
+        return len(text)
+
+    def _emit(self, line: str) -> None:
+        if line.startswith(PREFIX):
+            self.log(f"{self.label} {line[len(PREFIX) :].strip()}")
+        elif _WARNING.search(line):
+            self.log(f"{self.label} {line.strip()}")
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        """Pass what is left of an unfinished last line."""
+        line, self._partial = self._partial, ""
+        self._emit(line)
+
+
 def execute_notebook(
-    notebook: Notebook, profile_name: str, root: Path, progress: bool = True
+    notebook: Notebook,
+    profile_name: str,
+    root: Path,
+    progress: bool = True,
+    log: Callable[[str], None] = say,
 ) -> Path:
-    """Execute one notebook with papermill; returns the executed copy's path."""
+    """Execute one notebook with papermill; returns the executed copy's path. With ``progress``
+    the kernel's progress lines and warnings go to ``log`` as they come (:class:`KernelStderr`)."""
     import papermill
 
     out = runs_dir(profile_name, root) / notebook.path.name
     out.parent.mkdir(parents=True, exist_ok=True)
     params = notebook_parameters(notebook.path, profile_name)
+    stderr = KernelStderr(log, f"[{profile_name}] {notebook.stem} |") if progress else None
+    # Plain progress lines in the kernels (a user's own REPLICATE_PROGRESS, e.g. "off", wins).
+    mode = os.environ.get("REPLICATE_PROGRESS") or "plain"
     try:
-        with temporary_environ(REPLICATE_ROOT=str(root)):
+        with temporary_environ(REPLICATE_ROOT=str(root), REPLICATE_PROGRESS=mode):
             papermill.execute_notebook(
                 str(notebook.path),
                 str(out),
@@ -116,7 +173,8 @@ def execute_notebook(
                 cwd=str(notebook.path.parent),
                 kernel_name="python3",
                 language="python",
-                progress_bar=progress,
+                progress_bar=False,  # its cell counter would garble the progress lines
+                stderr_file=stderr,
             )
     except papermill.PapermillExecutionError as err:
         cell = f"cell In [{err.exec_count}] (index {err.cell_index} of the executed copy)"
@@ -124,6 +182,9 @@ def execute_notebook(
         if first_line:
             cell += f", starting `{first_line[:80]}`"
         raise NotebookFailed(notebook.stem, cell, f"{err.ename}: {err.evalue}", out) from None
+    finally:
+        if stderr is not None:
+            stderr.close()
     return out
 
 
@@ -182,7 +243,7 @@ def run_pipeline(
     start: str | None = None,
     root: Path | None = None,
     progress: bool = True,
-    log: Callable[[str], None] = print,
+    log: Callable[[str], None] = say,
     force: bool = False,
 ) -> Path:
     """Run the selected notebooks in order at ``profile_name``; returns ``results.json``'s path.
@@ -201,6 +262,8 @@ def run_pipeline(
     keys_path = _keys_path(profile_name, root)
     keys = _read_keys(keys_path)
     ran = False
+    started = time.perf_counter()
+    seconds_now: dict[str, float] = {}
     for nb in notebooks:
         key = notebook_key(nb, profile_name)
         output = figures_dir(profile_name, root) / f"{nb.stem}.json"
@@ -211,21 +274,65 @@ def run_pipeline(
         keys.pop(nb.stem, None)
         atomic_write_json(keys_path, keys)
         t0 = time.perf_counter()
-        executed = execute_notebook(nb, profile_name, root, progress=progress)
+        executed = execute_notebook(nb, profile_name, root, progress=progress, log=log)
         seconds = time.perf_counter() - t0
+        seconds_now[nb.stem] = seconds
         ran = True
         keys[nb.stem] = key
         atomic_write_json(keys_path, keys)
         results = merge_results(profile_name, root, {nb.stem: round(seconds, 2)})
         write_results_md(profile_name, root)
         log(f"[{profile_name}] {nb.stem} done in {seconds:.1f} s -> {executed}")
-    log(
-        f"\nExecuted notebooks: {runs_dir(profile_name, root)}\n"
-        f"Figures:            {figures_dir(profile_name, root)}\n"
-        f"Results:            {results}\n"
-        f"Results table:      {results.with_name(RESULTS_MD)}"
+    summary = summary_lines(
+        profile_name, root, notebooks, seconds_now, time.perf_counter() - started
     )
+    log("\n" + "\n".join(summary))
     return results
+
+
+def summary_lines(
+    profile_name: str,
+    root: Path,
+    notebooks: Sequence[Notebook],
+    seconds_now: dict[str, float],
+    wall: float,
+) -> list[str]:
+    """The end-of-run report: results.md's rows (ours beside the paper's; "not run" where a
+    notebook has not run), the wall time of each selected notebook (from ``results.json``'s
+    ``notebook_seconds`` for those that were up to date) and the paths of the outputs."""
+    folder = figures_dir(profile_name, root)
+    path = folder / RESULTS_FILE
+    try:
+        merged = read_json(path) if path.is_file() else {}
+    except ValueError:
+        merged = {}
+    lines = [f"Results, {profile_name} profile (ours beside the paper's):", ""]
+    lines += ["| result | ours | paper |", "| --- | --- | --- |"]
+    for row in ROWS:
+        try:
+            ours = row.render(*(lookup(merged, key) for key in row.keys))
+        except KeyError:
+            ours = "not run"
+        lines.append(f"| {row.what} | {ours} | {row.paper} |")
+    recorded = merged.get("notebook_seconds", {})
+    width = max(len(nb.stem) for nb in notebooks)
+    lines += ["", "Wall time per notebook:"]
+    for nb in notebooks:
+        if nb.stem in seconds_now:
+            lines.append(f"  {nb.stem:<{width}} {seconds_now[nb.stem]:8.1f} s")
+        elif nb.stem in recorded:
+            lines.append(f"  {nb.stem:<{width}} {recorded[nb.stem]:8.1f} s (skipped; its last run)")
+        else:
+            lines.append(f"  {nb.stem:<{width}}        - (not run)")
+    lines.append(f"  {'total, this run':<{width}} {wall:8.1f} s")
+    lines += [
+        "",
+        f"Executed notebooks: {runs_dir(profile_name, root)}",
+        f"Figures:            {folder}",
+        f"Results:            {path}",
+        f"Results table:      {folder / RESULTS_MD}",
+    ]
+    return lines
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -236,7 +343,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--only", nargs="+", metavar="NN", help="run only these notebooks")
     group.add_argument("--from", dest="start", metavar="NN", help="run from this notebook on")
-    parser.add_argument("--no-progress", action="store_true", help="hide papermill's bars")
+    parser.add_argument(
+        "--no-progress", action="store_true", help="hide the notebooks' progress lines"
+    )
     parser.add_argument(
         "--force", action="store_true", help="rerun notebooks that are up to date as well"
     )

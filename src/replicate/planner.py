@@ -40,7 +40,7 @@ from replicate.cost import (
 from replicate.foot import FootShape
 from replicate.kinematics import leg_kinematics
 from replicate.kinematics.model import check_leg
-from replicate.labels import LabelSpec
+from replicate.labels import LabelSpec, levels_per_metre
 from replicate.maps import (
     cell_position,
     check_elevation,
@@ -107,16 +107,19 @@ class _Planner:
     foothold_total`: smoothing and distance term), argmin, mirror back."""
 
     resolution: float = 0.02
-    alpha_d: float = ALPHA_D
+    alpha_d: float = ALPHA_D  # [classes per metre]
+    alpha_d_levels: float = levels_per_metre(ALPHA_D)  # [levels per metre] what eq. 1 adds
     smoothing: int = SMOOTHING
 
-    def _set_selection(self, resolution: float, alpha_d: float, smoothing: int) -> None:
-        """Validate and keep the selection parameters of eqs. 1 and 2."""
+    def _set_selection(
+        self, resolution: float, alpha_d: float, smoothing: int, n_classes: int = 17
+    ) -> None:
+        """Validate and keep the selection parameters of eqs. 1 and 2: ``alpha_d`` in classes
+        per metre, applied on the label scale as ``alpha_d`` times the levels per class."""
         self.resolution = check_resolution(resolution)
-        if not isinstance(alpha_d, int | float) or not math.isfinite(alpha_d) or alpha_d < 0:
-            raise ValueError(f"alpha_d must be finite and >= 0, got {alpha_d!r}")
         if not isinstance(smoothing, int) or smoothing < 1 or smoothing % 2 == 0:
             raise ValueError(f"smoothing must be a positive odd number of cells, got {smoothing!r}")
+        self.alpha_d_levels = levels_per_metre(alpha_d, n_classes)
         self.alpha_d, self.smoothing = float(alpha_d), smoothing
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:  # LF frame
@@ -130,7 +133,9 @@ class _Planner:
         nominal = check_nominal(elevation.shape, nominal)
         ref_nominal = mirror_index(nominal, elevation.shape, leg)
         cost = self.cost_map(mirror_map(elevation, leg), foot)
-        total = foothold_total(cost, ref_nominal, self.alpha_d, self.resolution, self.smoothing)
+        total = foothold_total(
+            cost, ref_nominal, self.alpha_d_levels, self.resolution, self.smoothing
+        )
         return self._choice(elevation, mirror_map(cost, leg), mirror_map(total, leg), nominal)
 
     def _choice(
@@ -158,11 +163,13 @@ class OraclePlanner(_Planner):
         resolution: float = 0.02,
         alpha_d: float = ALPHA_D,
         smoothing: int = SMOOTHING,
+        n_classes: int = 17,
     ) -> None:
         if spec is not None and not isinstance(spec, LabelSpec):
             raise TypeError(f"spec must be a LabelSpec, got {type(spec).__name__}")
         self.spec = spec or LabelSpec()
-        self._set_selection(resolution, alpha_d, smoothing)
+        # n_classes: the class count whose mean width converts alpha_d [classes / m] to levels
+        self._set_selection(resolution, alpha_d, smoothing, n_classes)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, **selection) -> OraclePlanner:
@@ -170,7 +177,9 @@ class OraclePlanner(_Planner):
         normalisers, quantisation range, margin scale), so that it is exactly what it learnt."""
         from replicate.checkpoint import load_checkpoint
 
-        return cls(LabelSpec.from_dict(load_checkpoint(path)["label_spec"]), **selection)
+        ckpt = load_checkpoint(path)
+        selection.setdefault("n_classes", len(ckpt["class_table"]["lower"]))
+        return cls(LabelSpec.from_dict(ckpt["label_spec"]), **selection)
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
         (joint,) = self.spec.joint_costs(elevation, [foot], "LF", self.resolution)
@@ -210,7 +219,7 @@ class CnnPlanner(_Planner):
         if patch_cells < 1:
             raise ValueError(f"patch_cells must be positive, got {patch_cells!r}")
         patch_cells = int(patch_cells)
-        self._set_selection(resolution, alpha_d, smoothing)
+        self._set_selection(resolution, alpha_d, smoothing, table.n_classes)
         self.height_range = check_height_range(height_range)
         self.model = model.eval()
         self.eager = eager  # the eager network behind an optimised ``model``, when known

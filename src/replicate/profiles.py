@@ -39,31 +39,38 @@ class Profile:
     unseen_patches: int = 200  # fresh patches labelled for the 12 unseen feet (test only)
     shard_patches: int = 100  # patches per shard (a shard holds 13 labelled maps per patch)
     calibration_patches: int = 200  # pilot patches that fix the quantisation range
-    hip_height_min: float = 0.42  # [m] hip above the patch's ground, lower end of the range
-    hip_height_max: float = 0.60  # [m] upper end (standing: 0.54)
+    hip_height_min: float = 0.44  # [m] hip above the patch's ground: 10 cm crouch below standing
+    hip_height_max: float = 0.56  # [m] standing (SRDF 0.54, legged_gym 0.55) + 1.5 cm of terrain
     alpha_k: float = 1.0  # weight of J_K in J_CNN (eq. 9)
     alpha_e: float = 1.0  # weight of J_e in J_CNN (eq. 9)
     dataset_workers: int = 2  # processes over shards (the result does not depend on it)
+    cause_patches: int = 200  # validation patches of notebook 02's infeasible-cause breakdown
 
     # Rebalancing (Algorithm 1, eq. 12)
     n_classes: int = 17  # classes after merging, the infeasible class included (paper: 17)
     class_weight_c: float = 1.1  # w_c of w_j = 1 / ln(w_c + p_j); the released weights fit 1.1
 
     # Training (Table II; the default profile is CPU-sized, see replicate.train)
-    train_epochs: int = 4  # upper bound on epochs (paper: 400); the cosine decay spans them
-    batch_size: int = 32  # (paper: 8; 32 doubles CPU throughput per sample)
-    learning_rate: float = 1e-3  # AdamW (paper: 5e-4)
+    train_steps: int = 3500  # optimiser steps: the budget, the same work on any CPU (paper: ~9M)
+    patches_per_batch: int = 32  # patches per step (paper: 8 rows); the ablation's best per second
+    feet_per_patch: int = 1  # feet per patch and step, sharing one encoder pass (paper: 1)
+    learning_rate: float = 1e-3  # AdamW peak (paper: 5e-4)
     weight_decay: float = 1e-4  # AdamW's decoupled weight decay (paper: 1e-4)
-    lr_schedule: str = "cosine"  # "cosine" over train_epochs, or "constant" (paper)
-    early_stopping_patience: int = 5  # epochs without a better validation loss
-    train_minutes: float = 22.0  # [min] wall-time budget; training stops after the epoch past it
-    train_rows_per_epoch: int = 0  # rows drawn per epoch (0: the whole training split)
+    lr_schedule: str = "cosine"  # linear warm-up, then cosine to 0 per step; or "constant" (paper)
+    warmup_steps: int = 200  # [steps] of the linear warm-up
+    validation_every: int = 250  # [steps] between validations and checkpoints
+    validation_patches: int = 150  # validation patches (all their feet) of each validation
+    early_stopping_patience: int = 0  # [validations] without improvement; 0 = off (fixed budget)
+    train_minutes: float = 50.0  # [min] safety net only: stops a too-slow run and warns loudly
     ordinal_loss: bool = True  # multiply the loss by |argmax - label| + 1 (authors' code)
-    dropout: float = 0.3  # encoder dropout rate (Table II; nn.Dropout2d)
+    distance_loss: float = 0.01  # lambda of the expected squared class distance (paper: 0)
+    dropout: float = 0.0  # element-wise encoder dropout (Table II: 0.3; the authors' runs: none)
+    channels_last: bool = True  # NHWC convolutions (faster on this CPU, benchmarks/bench_train.py)
+    train_bf16: bool = True  # bf16 autocast, only on a CPU with native bf16 (AVX512-BF16 / AMX)
 
     # Evaluation (eq. 13, Fig. 8, regret)
     sweep_step: float = 0.6  # [1/m] step of the fine foot sweep over [-2.4, 2.4]^2
-    sweep_patches: int = 40  # test patches the sweep labels analytically
+    sweep_patches: int = 150  # test patches of Fig. 8: the 25 grid feet and the sweep, labelled
     regret_patches: int = 200  # test patches of the foothold-regret study
     offline_patches: int = 60  # test patches of the offline planner comparison
     latency_repeats: int = 30  # timed calls per planner and map
@@ -90,10 +97,14 @@ SMOKE = replace(
     unseen_patches=6,
     shard_patches=8,
     calibration_patches=16,
-    train_epochs=2,
-    batch_size=8,
-    train_minutes=2.0,
-    train_rows_per_epoch=64,
+    cause_patches=2,
+    train_steps=24,
+    patches_per_batch=4,
+    feet_per_patch=4,
+    warmup_steps=4,
+    validation_every=8,
+    validation_patches=4,
+    train_minutes=5.0,
     sweep_step=1.2,
     sweep_patches=2,
     regret_patches=4,
@@ -113,12 +124,20 @@ PAPER = replace(
     shard_patches=500,
     calibration_patches=1_000,
     dataset_workers=16,
-    train_epochs=400,
-    batch_size=8,
+    train_steps=9_100_000,  # 400 epochs of 182,000 training rows at 8 rows a step
+    distance_loss=0.0,  # eq. 11 alone
+    patches_per_batch=8,
+    feet_per_patch=1,  # Table II's batch of 8 rows, one foot each
     learning_rate=5e-4,
     lr_schedule="constant",
+    warmup_steps=0,
+    validation_every=22_750,  # one epoch
+    validation_patches=3_000,  # the whole validation split
     early_stopping_patience=30,
     train_minutes=0.0,
+    dropout=0.3,
+    channels_last=False,
+    train_bf16=False,
 )
 
 PROFILES: dict[str, Profile] = {p.name: p for p in (SMOKE, DEFAULT, PAPER)}

@@ -64,6 +64,13 @@ def _ci(row: dict[str, Any], key: str, digits: int = 2) -> str:
     return f"{row[key]:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
+def _split(m: dict[str, float]) -> str:
+    return (
+        f"{m['feasible_accuracy']:.3f}, {m['feasible_rmse']:.2f}; {m['infeasible_recall']:.3f}, "
+        f"{m['infeasible_precision']:.3f}, {m['infeasible_as_cheap']:.3f}"
+    )
+
+
 def _platform(foot: str, planner: str) -> str:
     return f"06_platform_runs.platform.summary.foot={foot}&planner={planner}"
 
@@ -109,7 +116,7 @@ ROWS: tuple[Row, ...] = (
             f"{rc} / {rs:.2f} -> {c} / {s:.2f} ({sf:.2f} over feasible classes), width {w:.1f}"
         ),
         PAPER["table1"],
-        "70 % of our label cells are infeasible, which caps eq. 10 over all classes",
+        "the infeasible class is left alone by Algorithm 1; its share caps eq. 10 over all classes",
     ),
     Row(
         "Network parameters",
@@ -119,9 +126,13 @@ ROWS: tuple[Row, ...] = (
         "same architecture",
     ),
     Row(
-        "Training (Fig. 7): epochs, best validation accuracy",
-        ("04_training.training.epochs_run", "04_training.training.best_val_accuracy"),
-        lambda e, a: f"{e} epochs, {a:.3f}",
+        "Training (Fig. 7): optimiser steps, epochs, best validation accuracy",
+        (
+            "04_training.training.steps_run",
+            "04_training.training.epochs_run",
+            "04_training.training.best_val_accuracy",
+        ),
+        lambda s, e, a: f"{s:,} steps ({e} epochs), {a:.3f}",
         PAPER["training"],
         "CPU budget of the default profile (docs/deviations.md)",
     ),
@@ -136,6 +147,21 @@ ROWS: tuple[Row, ...] = (
         lambda a, r, w, m: f"{a:.3f}, {r:.3f}, {w:.3f}, {m:.3f}",
         PAPER["test"],
         "the released numbers recomputed from the authors' confusion matrix",
+    ),
+    Row(
+        "Test set by the truth: feasible-cell accuracy and RMSE; infeasible recall, precision, "
+        "share predicted in the 4 cheapest classes",
+        (
+            "05_rmse_heatmap.network.test",
+            "05_rmse_heatmap.network.released_reweighted",
+            "05_rmse_heatmap.network.test_infeasible_share",
+        ),
+        lambda t, r, share: (
+            f"ours {_split(t)}; the released model reweighted to our {share:.0%} infeasible: "
+            f"{_split(r)}"
+        ),
+        PAPER["test_feasibility"],
+        "the error a robot pays for: an infeasible cell taken for a cheap one",
     ),
     Row(
         "Fig. 8: worst RMSE, trained and unseen feet",
@@ -328,7 +354,7 @@ def render_readme_summary(results: dict[str, Any]) -> str:
             PAPER["parameters"],
         ],
         [
-            "training: epochs over the training maps",
+            "training: epochs over the training patches (all their feet)",
             *_cells(
                 lambda: [
                     f"{get('04_training.training.epochs_run')} over "

@@ -2,36 +2,52 @@
 
 Loss: the weighted cross-entropy of eq. 11, each pixel weighted by its true class's weight (eq. 12,
 from the rebalancing) times, as in the authors' code, the ordinal factor ``|argmax - label| + 1``
-(an option, on by default), normalised by the sum of the weights.
+(an option, on by default), normalised by the sum of the weights; optionally plus
+``distance_loss`` times the expected squared class distance ``sum_k p_k (k - y)^2`` under the
+same weights, which targets eq. 13's RMSE directly (0 in the ``paper`` profile).
 
-Optimiser: AdamW with Table II's weight decay. The ``paper`` profile uses Table II as is (lr 5e-4,
-batch 8, up to 400 epochs, constant rate, early stopping on the validation loss). The ``default``
-profile is CPU-sized: batch 32 (163 vs 86 samples/s on this 2-core CPU), lr 1e-3 with a cosine decay
-over at most 14 epochs, and a 22-minute budget, so that it trains in about 25 minutes.
+Budget: a fixed number of optimiser steps (``train_steps``), the same work on any CPU; the
+learning rate warms up linearly over ``warmup_steps`` and decays per step by a cosine to zero at
+the end of the budget (``lr_schedule="cosine"``), or stays constant (``"constant"``, Table II).
+``train_minutes`` > 0 is a safety net only: it stops a run that is too slow and says so loudly.
 
-Determinism: the model is initialised from the seed; each epoch's order is a permutation drawn
-from ``(seed, epoch)``; dropout draws from torch's global generator, whose state is saved with every
-checkpoint. ``train(..., resume=True)`` therefore continues an interrupted run to the same weights
-as an uninterrupted one.
+Batches are grouped by patch: ``patches_per_batch`` patches, each with ``feet_per_patch`` of its
+feet (all 13 by default), so the foot-independent encoder runs once per patch
+(:meth:`replicate.model.FootholdNet.forward_grouped`). The ``paper`` profile takes one foot per
+patch and 8 patches, Table II's batch of 8. ``channels_last`` and bf16 autocast (only on a CPU
+with native bf16 instructions, :func:`native_bf16`) are speed options.
 
-Checkpoints ``best.pt`` (lowest validation loss) and ``last.pt`` hold plain tensors and Python
-values only, are written atomically and are read with ``torch.load(weights_only=True)``.
+Validation: every ``validation_every`` steps (and at the end) on a fixed subset of
+``validation_patches`` validation patches with all their feet; ``best.pt`` keeps the lowest
+validation loss, ``last.pt`` the latest state. Early stopping after ``early_stopping_patience``
+validations without improvement (0 = off).
+
+Determinism: the model is initialised from the seed; each epoch's patch order is a permutation
+drawn from ``(seed, epoch)`` and a step's feet from ``(seed, epoch, step)``; dropout draws from
+torch's global generator, whose state is saved with every checkpoint. ``train(..., resume=True)``
+therefore continues an interrupted run to the same weights as an uninterrupted one.
+
+Checkpoints (:mod:`replicate.checkpoint`) hold plain tensors and Python values only, are written
+atomically and are read with ``torch.load(weights_only=True)``.
 
 Several GPUs: launched by ``torchrun`` (``WORLD_SIZE`` > 1), :func:`train` runs PyTorch's
-distributed data parallel: each process takes every ``WORLD_SIZE``-th row of the epoch's order
-(so one step sees ``batch_size x WORLD_SIZE`` samples; the learning rate is not rescaled),
-gradients are averaged, rank 0 writes the checkpoints and the history, and rank 0's stopping
-decision is broadcast. ``python -m replicate.train --profile paper`` is the entry point.
+distributed data parallel: each process takes its own ``patches_per_batch`` patches of a step (so
+one step sees ``WORLD_SIZE`` times as many; the learning rate is not rescaled), gradients are
+averaged, rank 0 writes the checkpoints and the history, and rank 0's stopping decision is
+broadcast. ``python -m replicate.train --profile paper`` is the entry point.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import functools
 import math
 import os
 import sys
 import time
+import warnings
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -43,11 +59,12 @@ import torch.nn.functional as F
 from replicate.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint
 from replicate.model import FootholdNet
 from replicate.profiles import Profile, get_profile
+from replicate.progress import progress_bar
 from replicate.rebalance import ClassTable, read_classes
 from replicate.shards import Dataset
 from replicate.storage import atomic_write, package_versions
 
-HISTORY_FIELDS = ("epoch", "train_loss", "val_loss", "val_accuracy", "lr", "seconds")
+HISTORY_FIELDS = ("step", "epoch", "train_loss", "val_loss", "val_accuracy", "lr", "seconds")
 
 
 @dataclass(frozen=True)
@@ -56,16 +73,22 @@ class TrainConfig:
     reasons there); built from a profile by :meth:`from_profile`."""
 
     seed: int = 0
-    train_epochs: int = 4
-    batch_size: int = 32
+    train_steps: int = 2000  # optimiser steps: the budget
+    patches_per_batch: int = 8
+    feet_per_patch: int = 13  # capped at the feet a patch has
     learning_rate: float = 1e-3
     weight_decay: float = 1e-4
-    lr_schedule: str = "cosine"  # or "constant"
-    early_stopping_patience: int = 5  # [epochs] on the validation loss
-    train_minutes: float = 22.0  # [min] wall-time budget, 0 = none
-    train_rows_per_epoch: int = 0  # 0 = the whole training split
+    lr_schedule: str = "cosine"  # warm-up + cosine to zero per step, or "constant"
+    warmup_steps: int = 100
+    validation_every: int = 250  # [steps]
+    validation_patches: int = 150
+    early_stopping_patience: int = 0  # [validations] without improvement; 0 = off
+    train_minutes: float = 0.0  # [min] safety net, 0 = none
     ordinal_loss: bool = True
-    dropout: float = 0.3
+    distance_loss: float = 0.0  # lambda of the expected squared class distance
+    dropout: float = 0.0
+    channels_last: bool = True
+    train_bf16: bool = True  # bf16 autocast where the CPU has native bf16
 
     @classmethod
     def from_profile(cls, profile: str | Profile) -> TrainConfig:
@@ -77,8 +100,13 @@ class TrainConfig:
             raise ValueError(
                 f"lr_schedule must be 'cosine' or 'constant', got {self.lr_schedule!r}"
             )
-        if self.train_epochs < 1 or self.batch_size < 1:
-            raise ValueError("train_epochs and batch_size must be >= 1")
+        for name in ("train_steps", "patches_per_batch", "feet_per_patch", "validation_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.warmup_steps < 0 or self.validation_patches < 1:
+            raise ValueError("warmup_steps must be >= 0 and validation_patches >= 1")
+        if not 0.0 <= self.dropout < 1.0 or self.distance_loss < 0:
+            raise ValueError("dropout must be in [0, 1) and distance_loss >= 0")
 
 
 def default_device() -> torch.device:
@@ -86,73 +114,133 @@ def default_device() -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
+@functools.lru_cache(maxsize=1)
+def native_bf16() -> bool:
+    """Whether this CPU has native bf16 arithmetic (AVX512-BF16 or AMX-BF16 in /proc/cpuinfo):
+    only there does bf16 autocast speed training up."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return " avx512_bf16" in flags or " amx_bf16" in flags
+
+
+def _autocast(config: TrainConfig, device: torch.device):
+    if config.train_bf16 and device.type == "cpu" and native_bf16():
+        return torch.autocast("cpu", dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
 # ----------------------------------------------------------------------------- loss
 def weighted_loss(
-    logits: torch.Tensor, target: torch.Tensor, weights: torch.Tensor, ordinal: bool = True
+    logits: torch.Tensor,
+    target: torch.Tensor,
+    weights: torch.Tensor,
+    ordinal: bool = True,
+    distance: float = 0.0,
 ) -> torch.Tensor:
     """Eq. 11: ``-sum_i w_i log p_i(y_i) / sum_i w_i`` over pixels, ``w_i = w_{y_i}`` (eq. 12),
-    times ``|argmax_i - y_i| + 1`` when ``ordinal``.
+    times ``|argmax_i - y_i| + 1`` when ``ordinal``; plus ``distance`` times
+    ``sum_i w_i sum_k p_ik (k - y_i)^2 / sum_i w_i``, the expected squared class distance.
 
     ``logits`` (B, C, H, W), ``target`` (B, H, W) class indices, ``weights`` (C,).
     """
-    weighted, total = _loss_terms(logits, target, weights, ordinal)
+    weighted, total = _loss_terms(logits, target, weights, ordinal, distance)
     return weighted / total
 
 
 def _loss_terms(
-    logits: torch.Tensor, target: torch.Tensor, weights: torch.Tensor, ordinal: bool
+    logits: torch.Tensor,
+    target: torch.Tensor,
+    weights: torch.Tensor,
+    ordinal: bool,
+    distance: float = 0.0,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Eq. 11's numerator ``sum_i w_i (-log p_i(y_i))`` and denominator ``sum_i w_i``."""
+    """The loss's numerator (eq. 11's ``sum_i w_i (-log p_i(y_i))``, plus the distance term) and
+    its denominator ``sum_i w_i``."""
+    logits = logits.float()
     log_p = F.log_softmax(logits, dim=1)
-    nll = -log_p.gather(1, target[:, None]).squeeze(1)  # (B, H, W)
+    per_pixel = -log_p.gather(1, target[:, None]).squeeze(1)  # (B, H, W)
+    if distance > 0:
+        k = torch.arange(logits.shape[1], device=logits.device, dtype=logits.dtype)
+        squared = (k[None, :, None, None] - target[:, None].to(logits.dtype)) ** 2
+        per_pixel = per_pixel + distance * (log_p.exp() * squared).sum(dim=1)
     w = weights[target]
     if ordinal:
         w = w * ((logits.argmax(dim=1) - target).abs() + 1).to(w.dtype)
-    return (w * nll).sum(), w.sum()
+    return (w * per_pixel).sum(), w.sum()
 
 
 # ----------------------------------------------------------------------------- data
-class Batches:
-    """Rows of one split, gathered from the dataset's memory maps batch by batch."""
+class PatchBatches:
+    """The patches of one split, each with its rows (one per foot), gathered from the dataset's
+    memory maps batch by batch."""
 
     def __init__(self, data: Dataset, split: str, table: ClassTable) -> None:
         self.data = data
-        self.rows = data.rows(split)
+        rows = data.rows(split)
+        patch = np.concatenate([np.asarray(p) for p in data.column("patch_id")])[rows]
+        order = np.lexsort((rows, patch))  # rows of a patch together, in dataset order
+        rows, patch = rows[order], patch[order]
+        count = np.unique(patch, return_counts=True)[1]
+        if len(count) and (count != count[0]).any():
+            raise ValueError(f"the patches of split {split!r} carry different numbers of feet")
+        self.feet = int(count[0]) if len(count) else 0
+        self.groups = rows.reshape(-1, self.feet) if len(count) else np.zeros((0, 0), np.int64)
         self.lookup = torch.from_numpy(table.lookup.astype(np.int64))
 
     def __len__(self) -> int:
-        return len(self.rows)
+        return len(self.groups)
 
-    def batch(self, rows: np.ndarray, device: torch.device) -> tuple[torch.Tensor, ...]:
-        """``(elevation (B, 1, 40, 40), foot (B, 2), classes (B, 40, 40))`` on ``device``."""
-        inputs, feet, labels = self.data.gather(rows)
-        x = torch.from_numpy(inputs.astype(np.float32))[:, None]
-        f = torch.from_numpy(feet)
+    def batch(
+        self, patches: np.ndarray, feet: np.ndarray | None, device: torch.device
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(elevation (P, 1, 40, 40), feet (P, F, 2), classes (P * F, 40, 40))`` of the
+        patches ``patches`` (indices into :attr:`groups`) with foot columns ``feet (P, F)``
+        (all feet: None), on ``device``."""
+        groups = self.groups[patches]
+        if feet is not None:
+            groups = np.take_along_axis(groups, feet, axis=1)
+        p, f = groups.shape
+        inputs, foot, labels = self.data.gather(groups.ravel())
+        x = torch.from_numpy(inputs[::f].astype(np.float32))[:, None]
+        feet_t = torch.from_numpy(foot).reshape(p, f, 2)
         y = self.lookup[torch.from_numpy(labels.astype(np.int64))]
-        return x.to(device), f.to(device), y.to(device)
+        return x.to(device), feet_t.to(device), y.to(device)
 
-    def order(self, seed: int, epoch: int, count: int = 0) -> np.ndarray:
-        """Rows of an epoch: a permutation drawn from ``(seed, epoch)``, the first ``count``."""
-        perm = np.random.default_rng([seed, 5, epoch]).permutation(len(self.rows))
-        return self.rows[perm[:count] if count else perm]
+    def epoch_order(self, seed: int, epoch: int) -> np.ndarray:
+        """The patches of an epoch: a permutation drawn from ``(seed, epoch)``."""
+        return np.random.default_rng([seed, 5, epoch]).permutation(len(self))
+
+    def step_feet(self, seed: int, epoch: int, step: int, patches: int, count: int) -> np.ndarray:
+        """The foot columns of a step's patches ``(patches, count)``: all feet in order when
+        ``count`` covers them, else a subset drawn from ``(seed, epoch, step)``."""
+        if count >= self.feet:
+            return np.broadcast_to(np.arange(self.feet), (patches, self.feet))
+        rng = np.random.default_rng([seed, 6, epoch, step])
+        return np.sort(rng.random((patches, self.feet)).argsort(axis=1)[:, :count], axis=1)
 
 
 def evaluate_loss(
     model: FootholdNet,
-    batches: Batches,
+    batches: PatchBatches,
+    patches: np.ndarray,
     weights: torch.Tensor,
-    ordinal: bool,
+    config: TrainConfig,
     device: torch.device,
-    batch_size: int = 64,
+    chunk: int = 8,
 ) -> tuple[float, float]:
-    """Validation loss (eq. 11, pixel-weighted over the split) and pixel accuracy."""
+    """Validation loss (as trained: eq. 11 and the distance term, pixel-weighted over the
+    patches' rows) and pixel accuracy, on ``patches`` with all their feet."""
     model.eval()
     num = den = correct = total = 0.0
-    with torch.inference_mode():
-        for start in range(0, len(batches), batch_size):
-            x, f, y = batches.batch(batches.rows[start : start + batch_size], device)
-            logits = model(x, f)
-            weighted, total_w = _loss_terms(logits, y, weights, ordinal)
+    with torch.inference_mode(), _autocast(config, device):
+        for start in range(0, len(patches), chunk):
+            x, f, y = batches.batch(patches[start : start + chunk], None, device)
+            logits = model.forward_grouped(_layout(x, config), f)
+            weighted, total_w = _loss_terms(
+                logits, y, weights, config.ordinal_loss, config.distance_loss
+            )
             num += float(weighted)
             den += float(total_w)
             correct += float((logits.argmax(dim=1) == y).sum())
@@ -160,14 +248,19 @@ def evaluate_loss(
     return num / max(den, 1e-12), correct / max(total, 1)
 
 
-def _scheduler(optimizer: torch.optim.Optimizer, config: TrainConfig):
-    n = config.train_epochs
-    if config.lr_schedule == "cosine":
-        return torch.optim.lr_scheduler.LambdaLR(
-            optimizer,
-            lambda e: 0.5 * (1 + math.cos(math.pi * min(e, n) / n)),
-        )
-    return torch.optim.lr_scheduler.LambdaLR(optimizer, lambda e: 1.0)
+def _layout(x: torch.Tensor, config: TrainConfig) -> torch.Tensor:
+    return x.contiguous(memory_format=torch.channels_last) if config.channels_last else x
+
+
+def learning_rate_factor(step: int, config: TrainConfig) -> float:
+    """The factor on the learning rate at (0-based) ``step``: linear warm-up over
+    ``warmup_steps``, then a cosine from 1 to 0 at ``train_steps`` (``"cosine"``), or 1."""
+    if config.lr_schedule == "constant":
+        return 1.0
+    if step < config.warmup_steps:
+        return (step + 1) / (config.warmup_steps + 1)
+    span = max(config.train_steps - config.warmup_steps, 1)
+    return 0.5 * (1.0 + math.cos(math.pi * min(step - config.warmup_steps, span) / span))
 
 
 def _write_history(path: Path, history: list[dict[str, float]]) -> None:
@@ -181,14 +274,14 @@ def _write_history(path: Path, history: list[dict[str, float]]) -> None:
 
 
 # ----------------------------------------------------------------------------- training
-def stop_reason(epoch: int, stale: int, elapsed_s: float, config: TrainConfig) -> str | None:
-    """Why training ends after (0-based) ``epoch``, or ``None`` to go on: the epoch budget
-    (``"epochs"``), ``early_stopping_patience`` epochs without a better validation loss
-    (``"early stopping"``), or the wall-time budget (``"time budget"``, when
-    ``train_minutes`` > 0)."""
-    if epoch + 1 >= config.train_epochs:
-        return "epochs"
-    if stale >= config.early_stopping_patience:
+def stop_reason(step: int, stale: int, elapsed_s: float, config: TrainConfig) -> str | None:
+    """Why training ends after (0-based) ``step``, or ``None`` to go on: the step budget
+    (``"steps"``), ``early_stopping_patience`` validations without a better validation loss
+    (``"early stopping"``, when the patience is > 0), or the wall-time safety net
+    (``"time budget"``, when ``train_minutes`` > 0)."""
+    if step + 1 >= config.train_steps:
+        return "steps"
+    if config.early_stopping_patience > 0 and stale >= config.early_stopping_patience:
         return "early stopping"
     if config.train_minutes > 0 and elapsed_s >= 60 * config.train_minutes:
         return "time budget"
@@ -200,9 +293,10 @@ class _Run:
     """The mutable state of a training run (what ``last.pt`` saves besides the weights)."""
 
     history: list[dict[str, float]]
-    best: dict[str, float]  # {"epoch": 0-based epoch of the best validation loss, "val_loss"}
-    start_epoch: int = 0
+    best: dict[str, float]  # {"step": 0-based step of the best validation loss, "val_loss"}
+    start_step: int = 0
     finished: bool = False
+    reason: str | None = None
 
     @property
     def elapsed(self) -> float:
@@ -210,8 +304,9 @@ class _Run:
 
     @property
     def stale(self) -> int:
-        """Epochs since the best validation loss."""
-        return len(self.history) - 1 - self.best["epoch"] if self.history else 0
+        """Validations since the best validation loss."""
+        steps = [h["step"] for h in self.history]
+        return len([s for s in steps if s - 1 > self.best["step"]])
 
 
 def _resume(
@@ -230,50 +325,43 @@ def _resume(
     optimizer.load_state_dict(state["optimizer"])
     scheduler.load_state_dict(state["scheduler"])
     torch.set_rng_state(state["rng"])
-    return _Run(state["history"], state["best"], state["epoch"] + 1, bool(state.get("finished")))
+    return _Run(
+        state["history"],
+        state["best"],
+        state["step"] + 1,
+        bool(state.get("finished")),
+        state.get("stop_reason"),
+    )
 
 
-def train_epoch(
+def train_step(
     net: torch.nn.Module,
-    batches: Batches,
-    order: np.ndarray,
+    batch: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
     optimizer: torch.optim.Optimizer,
     weights: torch.Tensor,
     config: TrainConfig,
     device: torch.device,
-    bar=None,
-    epoch: int = 0,
-) -> float:
-    """One pass over the rows ``order`` in batches of ``config.batch_size``: eq. 11's loss,
-    AdamW steps. Returns the mean training loss per sample; a non-finite loss raises
-    ``FloatingPointError`` naming the (1-based) epoch and step."""
+) -> torch.Tensor:
+    """One AdamW step on a grouped batch; returns the (detached) loss."""
+    x, f, y = batch
     net.train()
-    total = 0.0
-    for step, start in enumerate(range(0, len(order), config.batch_size)):
-        x, f, y = batches.batch(order[start : start + config.batch_size], device)
-        optimizer.zero_grad(set_to_none=True)
-        loss = weighted_loss(net(x, f), y, weights, config.ordinal_loss)
-        if not torch.isfinite(loss):
-            raise FloatingPointError(
-                f"non-finite training loss ({float(loss.detach())}) at epoch {epoch + 1}, "
-                f"step {step + 1}: "
-                "training stopped; check the dataset (python -m replicate.dataset --verify) and "
-                "the learning rate"
-            )
-        loss.backward()
-        optimizer.step()
-        total += float(loss.detach()) * len(x)
-        if bar is not None:
-            bar.update()
-            bar.set_postfix(loss=f"{float(loss.detach()):.3f}")
-    return total / len(order)
+    optimizer.zero_grad(set_to_none=True)
+    with _autocast(config, device):
+        logits = _grouped(net)(_layout(x, config), f)
+    loss = weighted_loss(logits, y, weights, config.ordinal_loss, config.distance_loss)
+    if not torch.isfinite(loss):
+        raise FloatingPointError(f"non-finite training loss ({float(loss.detach())})")
+    loss.backward()
+    optimizer.step()
+    return loss.detach()
 
 
-def _epoch_order(batches: Batches, config: TrainConfig, epoch: int, rank: int, world: int):
-    order = batches.order(config.seed, epoch, config.train_rows_per_epoch)
-    if world > 1:  # every rank the same number of steps, on disjoint rows
-        order = order[rank : len(order) // world * world : world]
-    return order
+def _grouped(net: torch.nn.Module):
+    """``forward_grouped`` of a model or of the model inside DistributedDataParallel (which
+    only synchronises gradients through its own ``forward``)."""
+    if isinstance(net, torch.nn.parallel.DistributedDataParallel):
+        return lambda x, f: net(x, f, grouped=True)
+    return net.forward_grouped
 
 
 def checkpoint_payload(
@@ -281,21 +369,23 @@ def checkpoint_payload(
     model: FootholdNet,
     optimizer: torch.optim.Optimizer,
     scheduler: torch.optim.lr_scheduler.LRScheduler,
-    epoch: int,
+    step: int,
     run: _Run,
 ) -> dict[str, Any]:
-    """What ``best.pt`` and ``last.pt`` hold after ``epoch``: ``base`` (format, model config,
-    class table, label spec, versions, identity) plus the weights and the training state."""
+    """What ``best.pt`` and ``last.pt`` hold after ``step``: ``base`` (format, model config,
+    class table, label spec, height range, versions, identity) plus the weights and the
+    training state."""
     return {
         **base,
         "model_state": model.state_dict(),
         "optimizer": optimizer.state_dict(),
         "scheduler": scheduler.state_dict(),
         "rng": torch.get_rng_state(),
-        "epoch": epoch,
+        "step": step,
         "history": run.history,
         "best": run.best,
         "finished": run.finished,
+        "stop_reason": run.reason,
     }
 
 
@@ -306,15 +396,14 @@ def train(
     resume: bool = True,
     device: torch.device | str | None = None,
     progress: bool = True,
-    stop_after_epochs: int | None = None,
+    stop_after_steps: int | None = None,
 ) -> Path:
     """Train on ``dataset_dir`` into ``out_dir`` (``best.pt``, ``last.pt``, ``history.csv``).
 
     With ``resume`` and a ``last.pt`` of the same dataset and config, training continues where it
-    stopped. ``stop_after_epochs`` ends this call early (to test resuming). Returns ``best.pt``.
+    stopped (at its last validation). ``stop_after_steps`` ends this call at the first
+    validation at or after that many steps (to test resuming). Returns ``best.pt``.
     """
-    from tqdm.auto import tqdm
-
     world, rank, started = _distributed(device)
     if device is None and world > 1 and torch.cuda.is_available():
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
@@ -330,28 +419,44 @@ def train(
     height_range = data.check_inputs("train")
     table, class_weights = read_classes(dataset_dir, data.metadata["config_key"])
     weights = torch.tensor(class_weights, dtype=torch.float32, device=device)
-    train_rows, val_rows = Batches(data, "train", table), Batches(data, "val", table)
-    if not len(train_rows) or not len(val_rows):
+    train_patches, val_patches = (
+        PatchBatches(data, "train", table),
+        PatchBatches(data, "val", table),
+    )
+    if not len(train_patches) or not len(val_patches):
         raise ValueError(f"{dataset_dir} has an empty train or validation split")
+    per_step = config.patches_per_batch * world
+    steps_per_epoch = len(train_patches) // per_step
+    if steps_per_epoch < 1:
+        raise ValueError(
+            f"{len(train_patches)} training patches cannot fill one step of {per_step} patches"
+        )
+    validation = np.random.default_rng([config.seed, 7]).permutation(len(val_patches))
+    validation = np.sort(validation[: config.validation_patches])
+    feet = min(config.feet_per_patch, train_patches.feet)
 
     torch.manual_seed(config.seed)
     model = FootholdNet(num_classes=table.n_classes, dropout=config.dropout).to(device)
+    if config.channels_last:
+        model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.AdamW(
         model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
     )
-    scheduler = _scheduler(optimizer, config)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(
+        optimizer, lambda step: learning_rate_factor(step, config)
+    )
     last_path, best_path = out_dir / "last.pt", out_dir / "best.pt"
     identity = {"dataset_key": data.metadata["config_key"], "train_config": asdict(config)}
-    run = _Run([], {"epoch": -1, "val_loss": math.inf})
+    run = _Run([], {"step": -1, "val_loss": math.inf})
     if resume and last_path.exists():
         run = _resume(last_path, identity, model, optimizer, scheduler, device)
         if run.finished:
             _finish(started)
-            return best_path
+            return _written(best_path)
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[device.index] if device.type == "cuda" else None
+            _GroupedForward(model), device_ids=[device.index] if device.type == "cuda" else None
         )
     base = {
         "format": CHECKPOINT_FORMAT,
@@ -360,63 +465,129 @@ def train(
         "class_weights": class_weights.tolist(),
         "label_spec": data.label_spec.as_dict(),
         "height_range": list(height_range),  # [m] hip-relative heights of the training inputs
+        "bf16": bool(config.train_bf16 and device.type == "cpu" and native_bf16()),
         "versions": package_versions(),
         **identity,
     }
-    for epoch in range(run.start_epoch, config.train_epochs):
-        t0 = time.perf_counter()
-        order = _epoch_order(train_rows, config, epoch, rank, world)
-        bar = tqdm(
-            total=-(-len(order) // config.batch_size),
-            desc=f"epoch {epoch + 1}/{config.train_epochs}",
-            disable=not progress,
-            leave=False,
+    if progress:
+        print(
+            f"training {config.train_steps} steps of {config.patches_per_batch} patches x {feet} "
+            f"feet on {device}; bf16 autocast: {'on' if base['bf16'] else 'off'} (native bf16: "
+            f"{native_bf16()}); channels_last: {config.channels_last}"
         )
-        train_loss = train_epoch(
-            net, train_rows, order, optimizer, weights, config, device, bar, epoch
-        )
-        bar.close()
-        lr = optimizer.param_groups[0]["lr"]
-        scheduler.step()
-        val_loss, val_acc = evaluate_loss(model, val_rows, weights, config.ordinal_loss, device)
-        if not math.isfinite(val_loss):
-            raise FloatingPointError(f"non-finite validation loss after epoch {epoch + 1}")
-        seconds = time.perf_counter() - t0
-        run.history.append(
-            {
-                "epoch": epoch + 1,
-                "train_loss": train_loss,
-                "val_loss": val_loss,
-                "val_accuracy": val_acc,
-                "lr": lr,
-                "seconds": seconds,
-            }
-        )
-        improved = val_loss < run.best["val_loss"]
-        if improved:
-            run.best = {"epoch": epoch, "val_loss": val_loss}
-        run.finished = stop_reason(epoch, run.stale, run.elapsed, config) is not None
-        if world > 1:  # rank 0 decides (wall times differ between processes)
-            flag = torch.tensor([float(run.finished)], device=device)
-            torch.distributed.broadcast(flag, 0)
-            run.finished = bool(flag.item())
-        if rank == 0:
-            payload = checkpoint_payload(base, model, optimizer, scheduler, epoch, run)
-            if improved:
-                save_checkpoint(best_path, payload)
-            save_checkpoint(last_path, payload)
-            _write_history(out_dir / "history.csv", run.history)
-        if progress:
-            print(
-                f"epoch {epoch + 1}: train {train_loss:.4f}, val {val_loss:.4f}, "
-                f"val accuracy {val_acc:.3f}, {seconds:.0f} s"
+    bar = progress_bar(
+        total=config.train_steps,
+        initial=run.start_step,
+        desc="training",
+        unit="step",
+        disable=not progress,
+    )
+    t0, since, losses = time.perf_counter(), run.start_step, []
+    try:
+        for step in range(run.start_step, config.train_steps):
+            epoch, position = divmod(step, steps_per_epoch)
+            order = train_patches.epoch_order(config.seed, epoch)
+            patches = order[(position * world + rank) * config.patches_per_batch :][
+                : config.patches_per_batch
+            ]
+            columns = train_patches.step_feet(config.seed, epoch, step, len(patches), feet)
+            try:
+                loss = train_step(
+                    net,
+                    train_patches.batch(patches, columns, device),
+                    optimizer,
+                    weights,
+                    config,
+                    device,
+                )
+            except FloatingPointError as err:
+                raise FloatingPointError(
+                    f"{err} at step {step + 1} (epoch {epoch + 1}): training stopped; check the "
+                    "dataset (python -m replicate.dataset --verify) and the learning rate"
+                ) from None
+            losses.append(float(loss))
+            lr = optimizer.param_groups[0]["lr"]
+            scheduler.step()
+            bar.update()
+            bar.set_postfix(loss=f"{losses[-1]:.3f}", lr=f"{lr:.2e}", refresh=False)
+            elapsed = run.elapsed + time.perf_counter() - t0
+            due = (step + 1) % config.validation_every == 0 or step + 1 == config.train_steps
+            over = config.train_minutes > 0 and elapsed >= 60 * config.train_minutes
+            if not (due or over):
+                continue
+            val_loss, val_acc = evaluate_loss(
+                model, val_patches, validation, weights, config, device
             )
-        if run.finished or (stop_after_epochs and epoch + 1 - run.start_epoch >= stop_after_epochs):
-            break
+            if not math.isfinite(val_loss):
+                raise FloatingPointError(f"non-finite validation loss at step {step + 1}")
+            seconds = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            run.history.append(
+                {
+                    "step": step + 1,
+                    "epoch": (step + 1) / steps_per_epoch,
+                    "train_loss": float(np.mean(losses)),
+                    "val_loss": val_loss,
+                    "val_accuracy": val_acc,
+                    "lr": lr,
+                    "seconds": seconds,
+                }
+            )
+            losses = []
+            improved = val_loss < run.best["val_loss"]
+            if improved:
+                run.best = {"step": step, "val_loss": val_loss}
+            run.reason = stop_reason(step, run.stale, run.elapsed, config)
+            run.finished = run.reason is not None
+            if world > 1:  # rank 0 decides (wall times differ between processes)
+                flag = torch.tensor([float(run.finished)], device=device)
+                torch.distributed.broadcast(flag, 0)
+                run.finished = bool(flag.item())
+            if rank == 0:
+                payload = checkpoint_payload(base, model, optimizer, scheduler, step, run)
+                if improved:
+                    save_checkpoint(best_path, payload)
+                save_checkpoint(last_path, payload)
+                _write_history(out_dir / "history.csv", run.history)
+            if progress:
+                last = run.history[-1]
+                bar.write(
+                    f"step {step + 1}/{config.train_steps}: train {last['train_loss']:.4f}, "
+                    f"val {val_loss:.4f}, val accuracy {val_acc:.3f}, lr {lr:.2e}"
+                )
+            if run.reason == "time budget":
+                warnings.warn(
+                    f"training stopped by the {config.train_minutes}-minute safety net after "
+                    f"{step + 1} of {config.train_steps} steps: the learning rate never annealed; "
+                    "the result is not the profile's",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+            if run.finished:
+                break
+            if stop_after_steps and step + 1 - since >= stop_after_steps:
+                break
+    finally:
+        bar.close()
     _finish(started)
-    if not best_path.is_file():
-        raise RuntimeError(f"training ended without writing {best_path}")
-    return best_path
+    return _written(best_path)
+
+
+def _written(path: Path) -> Path:
+    if not path.is_file():
+        raise RuntimeError(f"training ended without writing {path}")
+    return path
+
+
+class _GroupedForward(torch.nn.Module):
+    """Wraps the network so that DistributedDataParallel's ``forward`` can run the grouped one."""
+
+    def __init__(self, model: FootholdNet) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, x: torch.Tensor, f: torch.Tensor, grouped: bool = False) -> torch.Tensor:
+        return self.model.forward_grouped(x, f) if grouped else self.model(x, f)
 
 
 def _distributed(device) -> tuple[int, int, bool]:

@@ -1,4 +1,4 @@
-"""Leg-terrain and body collisions: the collision-free set C_free of eq. 3.
+"""Leg-terrain collisions and self-collisions: the collision-free set C_free of eq. 3.
 
 A leg's collision shapes are read from the URDF through Pinocchio's collision model: the HFE and
 KFE drives and the knee (cylinders), the thigh (a box) and the shank tube (a cylinder), each
@@ -10,9 +10,13 @@ the shank tube within reach of the foot sphere are dropped: the foot touching th
 contact, not a collision. Map cells outside the map repeat the edge (as the terrain cost does);
 NaN cells are treated as no obstacle here (their footholds are infeasible anyway).
 
-A foothold under the body is a collision too: inside the bounding rectangle of the base's
-collision shapes (box, drive cylinders, faces) projected on the ground, grown by the foot sphere's
-radius.
+Self-collision (the paper's condition): the moving leg at its IK solution intersects the robot's
+other collision shapes, the base's primitives (box, drive cylinders, faces, lidar cage, IMU) and
+the other three legs at the SRDF's standing pose, for the pairs of links the SRDF leaves enabled
+(its ``disable_collisions`` pairs are skipped, as Pinocchio's ``removeCollisionPairs`` does). The
+leg is its collision points with their radii (spheres); each obstacle is the exact primitive
+(box, cylinder, sphere) placed by Pinocchio's forward kinematics. A foothold under the body is not
+infeasible by itself: only where the leg would hit something.
 """
 
 from __future__ import annotations
@@ -22,7 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from replicate.kinematics.model import LegKinematics, collision_model, leg_kinematics
+from replicate.kinematics.model import (
+    LegKinematics,
+    anymal_c_urdf,
+    collision_model,
+    leg_kinematics,
+)
 from replicate.maps import position_cells
 
 #: Largest spacing of collision points along a link [m].
@@ -38,6 +47,7 @@ class LegCollisionPoints:
     joint: np.ndarray  # (K,) 0, 1, 2: HAA, HFE or KFE frame the point is attached to
     local: np.ndarray  # (K, 3) positions in that joint's frame [m]
     radius: np.ndarray  # (K,) [m]
+    geometry: tuple[str, ...] = ()  # (K,) name of the collision object each point samples
 
     @property
     def slices(self) -> list[tuple[int, int]]:
@@ -79,31 +89,40 @@ def max_filters(heights: np.ndarray, radii: np.ndarray) -> list[np.ndarray]:
 
 
 @functools.lru_cache(maxsize=4)
-def leg_collision_points(leg: str) -> LegCollisionPoints:
-    """The collision points of ``leg`` (cached), foot sphere and its neighbourhood excluded."""
+def leg_collision_points(leg: str, terrain: bool = True) -> LegCollisionPoints:
+    """The collision points of ``leg`` (cached). For the terrain (``terrain=True``) the foot
+    sphere and the shank near it are left out (the foot touching the ground is the contact, not a
+    collision); for self-collision every shape counts, the foot sphere as one point."""
     kin = leg_kinematics(leg)
     centre, sphere_radius = kin.foot_sphere_in_kfe()
-    joints, points, radii = [], [], []
+    joints, points, radii, names = [], [], [], []
     for obj in collision_model().geometryObjects:
-        if obj.parentJoint not in kin.joint_ids or type(obj.geometry).__name__ == "Sphere":
+        if obj.parentJoint not in kin.joint_ids:
             continue
-        sampled = _axis_points(obj.placement, obj.geometry)
+        if type(obj.geometry).__name__ == "Sphere":
+            if terrain:
+                continue
+            sampled = (np.array(obj.placement.translation)[None], float(obj.geometry.radius))
+        else:
+            sampled = _axis_points(obj.placement, obj.geometry)
         if sampled is None:
             continue
         local, radius = sampled
         k = kin.joint_ids.index(obj.parentJoint)
-        if k == 2:  # moves with the foot sphere: drop what the foot's own contact would touch
+        if terrain and k == 2:  # moves with the foot sphere: drop what its contact would touch
             far = np.linalg.norm(local - centre, axis=1) > sphere_radius + radius + FOOT_CLEARANCE
             local = local[far]
         joints.append(np.full(len(local), k))
         points.append(local)
         radii.append(np.full(len(local), radius))
+        names.extend([obj.name] * len(local))
     joint = np.concatenate(joints)
     order = np.argsort(joint, kind="stable")
     return LegCollisionPoints(
         joint=joint[order],
         local=np.concatenate(points)[order],
         radius=np.concatenate(radii)[order],
+        geometry=tuple(names[k] for k in order),
     )
 
 
@@ -142,51 +161,145 @@ def leg_terrain_collision(
     return hit
 
 
-@functools.lru_cache(maxsize=1)
-def body_footprint() -> np.ndarray:
-    """The body's ground footprint ``(x0, x1, y0, y1)`` [m] in the base frame.
-
-    The bounding rectangle of the ground projections of the base's collision shapes (box, drive
-    cylinders, faces): the collision model leaves gaps between the shapes that the real shell
-    does not have.
-    """
-    rects = _base_rectangles()
-    return np.array([rects[:, 0].min(), rects[:, 1].max(), rects[:, 2].min(), rects[:, 3].max()])
+BOX, CYLINDER, SPHERE = 0, 1, 2
 
 
-def _base_rectangles() -> np.ndarray:
-    """Ground projections of the base's collision shapes, ``(M, 4)`` as (x0, x1, y0, y1) [m]."""
-    base_joint = 0  # fixed-base model: the base is the universe
-    rects = []
-    for obj in collision_model().geometryObjects:
-        if obj.parentJoint != base_joint:
+@dataclass(frozen=True)
+class Obstacles:
+    """Collision primitives in the base frame that a leg may hit, and which of its points may."""
+
+    names: tuple[str, ...]  # (M,) collision object names
+    kind: np.ndarray  # (M,) BOX, CYLINDER or SPHERE
+    rotation: np.ndarray  # (M, 3, 3) primitive axes in the base frame (columns)
+    centre: np.ndarray  # (M, 3) [m]
+    size: np.ndarray  # (M, 3): box half sides; cylinder (radius, half length, 0); sphere (r, 0, 0)
+    bound: np.ndarray  # (M,) radius of a sphere about the centre holding the primitive [m]
+    enabled: np.ndarray  # (K, M) whether leg point k and obstacle m form an enabled pair
+
+
+def _srdf_path():
+    return anymal_c_urdf().parent.parent / "srdf" / "anymal.srdf"
+
+
+@functools.lru_cache(maxsize=4)
+def self_collision_obstacles(leg: str) -> Obstacles:
+    """The base's shapes and the other legs' shapes at the SRDF standing pose, with the pairs the
+    SRDF leaves enabled against ``leg``'s collision points (cached per leg)."""
+    import pinocchio as pin
+
+    from replicate.kinematics.model import JOINTS, LEGS, robot_model, standing_pose
+
+    model = robot_model()
+    geom = pin.buildGeomFromUrdf(model, str(anymal_c_urdf()), pin.GeometryType.COLLISION)
+    geom.addAllCollisionPairs()
+    pin.removeCollisionPairs(model, geom, str(_srdf_path()))
+    objects = geom.geometryObjects
+    pairs = {
+        frozenset((objects[p.first].name, objects[p.second].name)) for p in geom.collisionPairs
+    }
+    q = pin.neutral(model)
+    for other in LEGS:
+        for name, value in zip(JOINTS, standing_pose(other), strict=True):
+            q[model.idx_qs[model.getJointId(f"{other}_{name}")]] = value
+    data, gdata = model.createData(), geom.createData()
+    pin.updateGeometryPlacements(model, data, geom, gdata, q)
+    points = leg_collision_points(leg, terrain=False)
+    names, kinds, rotations, centres, sizes, bounds, enabled = [], [], [], [], [], [], []
+    for m, obj in enumerate(objects):
+        if obj.name.startswith(f"{leg}_"):
+            continue  # the moving leg itself
+        mask = np.array([frozenset((g, obj.name)) in pairs for g in points.geometry])
+        if not mask.any():
             continue
-        rotation, centre = np.array(obj.placement.rotation), np.array(obj.placement.translation)
-        name = type(obj.geometry).__name__
-        if name == "Box":
-            extent = np.abs(rotation) @ np.array(obj.geometry.halfSide)
-        elif name == "Cylinder":
-            axis = rotation[:, 2]
+        shape = type(obj.geometry).__name__
+        if shape == "Box":
+            kind, size = BOX, np.array(obj.geometry.halfSide, dtype=float)
+            bound = float(np.linalg.norm(size))
+        elif shape == "Cylinder":
             r, h = float(obj.geometry.radius), float(obj.geometry.halfLength)
-            extent = np.abs(axis) * h + r * np.sqrt(np.clip(1 - axis**2, 0, 1))
-        elif name == "Sphere":
-            extent = np.full(3, float(obj.geometry.radius))
+            kind, size, bound = CYLINDER, np.array([r, h, 0.0]), float(np.hypot(r, h))
+        elif shape == "Sphere":
+            r = float(obj.geometry.radius)
+            kind, size, bound = SPHERE, np.array([r, 0.0, 0.0]), r
         else:
+            raise RuntimeError(f"collision object {obj.name} is a {shape}: not supported")
+        placement = gdata.oMg[m]
+        names.append(obj.name)
+        kinds.append(kind)
+        rotations.append(np.array(placement.rotation))
+        centres.append(np.array(placement.translation))
+        sizes.append(size)
+        bounds.append(bound)
+        enabled.append(mask)
+    return Obstacles(
+        names=tuple(names),
+        kind=np.array(kinds, dtype=int),
+        rotation=np.array(rotations).reshape(-1, 3, 3),
+        centre=np.array(centres).reshape(-1, 3),
+        size=np.array(sizes).reshape(-1, 3),
+        bound=np.array(bounds),
+        enabled=np.array(enabled).T.reshape(len(points.joint), -1),
+    )
+
+
+def primitive_distance(local: np.ndarray, kind: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """Distance [m] of points to primitives, each point ``(P, 3)`` in its primitive's own frame
+    (``kind (P,)``, ``size (P, 3)`` as in :class:`Obstacles`; a cylinder's axis is its local z);
+    0 inside."""
+    box = np.linalg.norm(np.maximum(np.abs(local) - size, 0.0), axis=1)
+    radial = np.maximum(np.hypot(local[:, 0], local[:, 1]) - size[:, 0], 0.0)
+    cylinder = np.hypot(radial, np.maximum(np.abs(local[:, 2]) - size[:, 1], 0.0))
+    sphere = np.maximum(np.linalg.norm(local, axis=1) - size[:, 0], 0.0)
+    return np.where(kind == BOX, box, np.where(kind == CYLINDER, cylinder, sphere))
+
+
+@functools.lru_cache(maxsize=4)
+def _point_groups(leg: str) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
+    """The leg's collision points grouped by collision object: ``(joint, point indices, local
+    centre of the group's bounding sphere, its radius incl. the points' radii)``."""
+    points = leg_collision_points(leg, terrain=False)
+    groups = []
+    for name in dict.fromkeys(points.geometry):
+        index = np.array([k for k, g in enumerate(points.geometry) if g == name])
+        local = points.local[index]
+        centre = 0.5 * (local.min(axis=0) + local.max(axis=0))
+        extent = float(np.max(np.linalg.norm(local - centre, axis=1) + points.radius[index]))
+        groups.append((int(points.joint[index[0]]), index, centre, extent))
+    return groups
+
+
+def self_collision(kin: LegKinematics, q: np.ndarray) -> np.ndarray:
+    """Whether the leg at ``q (N, 3)`` intersects the base or the other legs (standing), ``(N,)``:
+    a collision point of the leg closer to an enabled obstacle than its radius.
+
+    Bounding spheres prune the work: each collision object's points against each obstacle's
+    sphere first, the exact primitive distance only for the points of the pairs that pass.
+    """
+    points = leg_collision_points(kin.leg, terrain=False)
+    obstacles = self_collision_obstacles(kin.leg)
+    hit = np.zeros(len(q), dtype=bool)
+    if not len(q) or not len(obstacles.names):
+        return hit
+    frames = kin.joint_frames(q)
+    for joint, index, centre, extent in _point_groups(kin.leg):
+        enabled = obstacles.enabled[index]  # (k, M)
+        candidates = np.flatnonzero(enabled.any(axis=0))
+        if not len(candidates):
             continue
-        rects.append(
-            [
-                centre[0] - extent[0],
-                centre[0] + extent[0],
-                centre[1] - extent[1],
-                centre[1] + extent[1],
-            ]
-        )
-    return np.array(rects)
-
-
-def under_body(kin: LegKinematics, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Whether hip-frame footholds ``(x, y)`` lie under the body (grown by the foot's radius)."""
-    _, radius = kin.foot_sphere_in_kfe()
-    bx, by = x + kin.hip[0], y + kin.hip[1]
-    x0, x1, y0, y1 = body_footprint()
-    return (bx >= x0 - radius) & (bx <= x1 + radius) & (by >= y0 - radius) & (by <= y1 + radius)
+        rotation, translation = frames[joint]
+        middle = rotation @ centre + translation  # (N, 3)
+        to_obstacle = middle[:, None, :] - obstacles.centre[candidates]  # (N, m, 3)
+        reach = obstacles.bound[candidates] + extent
+        n, c = np.nonzero(np.einsum("nma,nma->nm", to_obstacle, to_obstacle) < reach**2)
+        if not len(n):
+            continue
+        m = candidates[c]
+        world = np.einsum("pab,kb->pka", rotation[n], points.local[index]) + translation[n, None]
+        diff = world - obstacles.centre[m, None]  # (P, k, 3)
+        frame = np.einsum("pka,pab->pkb", diff, obstacles.rotation[m])
+        k = len(index)
+        kinds, sizes = np.repeat(obstacles.kind[m], k), np.repeat(obstacles.size[m], k, axis=0)
+        d = primitive_distance(frame.reshape(-1, 3), kinds, sizes).reshape(-1, k)
+        touching = (d < points.radius[index]) & enabled[:, m].T
+        hit[n[touching.any(axis=1)]] = True
+    return hit

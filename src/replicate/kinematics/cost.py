@@ -5,7 +5,7 @@ the hip, docs/conventions.md); the FOOT frame is ``contact_offset`` (7.5 mm) up,
 shank. Then
 
     J_K = inf                      outside the workspace (IK out of reach or limits), in collision
-                                   (leg-terrain or under the body), or on a missing (NaN) cell;
+                                   (leg-terrain or self-collision), or on a missing (NaN) cell;
     J_K = exp(-K_M / margin_scale) otherwise.
 
 The paper's eq. 3 writes J_K = K_M inside the workspace, but a margin is a reward: a foothold far
@@ -20,13 +20,12 @@ platform in 13 to 15 of 15 walks (docs/deviations.md, "Kinematic cost").
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from replicate.kinematics.collision import leg_terrain_collision, under_body
+from replicate.kinematics.collision import leg_terrain_collision, self_collision
 from replicate.kinematics.model import check_leg, leg_kinematics
 from replicate.kinematics.workspace import workspace_grid
 from replicate.maps import check_elevation, check_resolution, grid
@@ -40,14 +39,14 @@ class KinematicTerms:
 
     margin: np.ndarray  # K_M [m] on reachable cells, NaN elsewhere
     reachable: np.ndarray  # IK within reach and joint limits
-    leg_collision: np.ndarray  # a leg link below the terrain (checked off the body's footprint)
-    body_collision: np.ndarray  # foothold under the body
+    leg_collision: np.ndarray  # a leg link below the terrain
+    self_collision: np.ndarray  # the leg hits the base or another (standing) leg
     missing: np.ndarray  # NaN terrain cell
     q: np.ndarray  # (sx, sy, 3) IK configuration [rad], NaN where unreachable
 
     @property
     def feasible(self) -> np.ndarray:
-        return self.reachable & ~self.leg_collision & ~self.body_collision & ~self.missing
+        return self.reachable & ~self.leg_collision & ~self.self_collision & ~self.missing
 
     def cost(self, margin_scale: float = MARGIN_SCALE) -> np.ndarray:
         """J_K (eq. 3): ``exp(-K_M / margin_scale)`` where feasible, ``inf`` elsewhere."""
@@ -58,25 +57,16 @@ class KinematicTerms:
 
     def reasons(self) -> dict[str, np.ndarray]:
         """One reason per infeasible cell, first that applies: missing data, outside the
-        workspace, under the body, leg collision."""
+        workspace, self-collision, leg-terrain collision."""
         outside = ~self.reachable & ~self.missing
-        body = self.body_collision & self.reachable & ~self.missing
-        leg = self.leg_collision & self.reachable & ~self.body_collision
+        body = self.self_collision & self.reachable & ~self.missing
+        leg = self.leg_collision & self.reachable & ~self.self_collision & ~self.missing
         return {
             "missing": self.missing,
             "outside_workspace": outside,
-            "under_body": body,
+            "self_collision": body,
             "leg_collision": leg,
         }
-
-
-@functools.lru_cache(maxsize=16)
-def _under_body_map(leg: str, shape: tuple[int, int], resolution: float) -> np.ndarray:
-    """Cells of a hip-centred map that lie under the body (depends on the grid only)."""
-    x, y = grid(shape, resolution)
-    mask = under_body(leg_kinematics(leg), x, y)
-    mask.setflags(write=False)
-    return mask
 
 
 def kinematic_terms(
@@ -100,17 +90,19 @@ def kinematic_terms(
     margin = np.full(len(targets), np.nan)  # only reachable cells need it (others are inf)
     if reachable.any():
         margin[reachable] = workspace_grid().margin(kin.to_reference(targets[reachable] - kin.hip))
-    body = _under_body_map(kin.leg, shape, resolution)
-    # Legs are checked where it can matter: reachable footholds outside the body's footprint.
-    check = reachable & ~body.ravel() & ~missing.ravel()
+    # Collisions are checked where they can matter: reachable footholds on mapped cells.
+    check = reachable & ~missing.ravel()
     leg_hit = np.zeros(len(targets), dtype=bool)
+    self_hit = np.zeros(len(targets), dtype=bool)
     if check.any():
-        leg_hit[check] = leg_terrain_collision(kin, q[check], elevation, resolution)
+        self_hit[check] = self_collision(kin, q[check])
+        terrain = check & ~self_hit
+        leg_hit[terrain] = leg_terrain_collision(kin, q[terrain], elevation, resolution)
     return KinematicTerms(
         margin=np.where(missing, np.nan, margin.reshape(shape)),
         reachable=reachable.reshape(shape) & ~missing,
         leg_collision=leg_hit.reshape(shape),
-        body_collision=body,
+        self_collision=self_hit.reshape(shape),
         missing=missing,
         q=q.reshape(*shape, 3),
     )

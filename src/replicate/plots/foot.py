@@ -23,7 +23,7 @@ from replicate.plots import FOOT_COLOURS, top_down
 INFEASIBLE_COLOURS = {
     "outside_workspace": "0.55",
     "leg_collision": "tab:red",
-    "under_body": "tab:purple",
+    "self_collision": "tab:purple",
     "missing": "k",
 }
 

@@ -143,9 +143,9 @@ def run_platform(
                 continue
         todo.append((condition, config, key))
     if todo:
-        from tqdm.auto import tqdm
+        from replicate.progress import progress_bar
 
-        bar = tqdm(total=len(todo), desc="platform runs", disable=not progress)
+        bar = progress_bar(total=len(todo), desc="platform runs", unit="walk", disable=not progress)
         n = max(1, min(workers or profile.platform_workers, len(todo)))
         try:
             with (
@@ -159,7 +159,13 @@ def run_platform(
                     for condition, config, key in todo
                 }
                 for future in as_completed(futures):
-                    rows[futures[future]] = future.result()
+                    condition = futures[future]
+                    rows[condition] = summary = future.result()
+                    bar.set_postfix_str(
+                        f"last: {condition.foot}/{condition.planner}/{condition.seed} "
+                        f"{summary['travelled_m']:.2f} m, {summary['stop_reason']}",
+                        refresh=False,
+                    )
                     bar.update()
         finally:
             bar.close()

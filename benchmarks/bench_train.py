@@ -1,0 +1,104 @@
+"""Benchmark: training throughput (rows per second) of one optimiser step on this CPU.
+
+Measures, in the same run and on the same data, today's training step (patch-grouped batches: 8
+patches x 13 feet, the encoder once per patch, channels_last, bf16 autocast where the CPU has
+native bf16) against the step it replaced (32 single-foot rows, NCHW, float32), and each lever
+alone: grouping, channels_last, bf16. Target: >= 2x the replaced step's rows per second.
+
+    python benchmarks/bench_train.py [--dataset data/default/dataset] [--steps 6] [--threads 2]
+
+Without a dataset it synthesizes a small one (smoke-sized) in a temporary folder.
+"""
+
+from __future__ import annotations
+
+from _common import median_seconds  # first: sets one BLAS thread before NumPy loads
+
+# isort: split
+import argparse
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from replicate.model import FootholdNet
+from replicate.rebalance import read_classes, rebalance_dataset
+from replicate.shards import Dataset
+from replicate.train import PatchBatches, TrainConfig, native_bf16, train_step
+
+TARGET = 2.0
+
+
+def _dataset(path: str | None, tmp: Path) -> Path:
+    if path and Path(path, "classes.json").is_file():
+        return Path(path)
+    from replicate.dataset import DatasetConfig, synthesize
+
+    config = DatasetConfig.from_profile("smoke", dataset_patches=80, shard_patches=40)
+    out = synthesize(config, tmp / "dataset", workers=1, progress=False)
+    rebalance_dataset(out, 17)
+    return out
+
+
+def rows_per_second(batches, weights, config: TrainConfig, steps: int) -> float:
+    torch.manual_seed(0)
+    model = FootholdNet(num_classes=len(weights), dropout=config.dropout)
+    if config.channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    feet = min(config.feet_per_patch, batches.feet)
+    state = {"step": 0}
+
+    def step() -> None:
+        k = state["step"]
+        state["step"] += 1
+        ids = np.arange(k * config.patches_per_batch, (k + 1) * config.patches_per_batch)
+        ids %= len(batches)
+        columns = batches.step_feet(0, 0, k, len(ids), feet)
+        batch = batches.batch(ids, columns, torch.device("cpu"))
+        train_step(model, batch, optimizer, weights, config, torch.device("cpu"))
+
+    for _ in range(2):
+        step()  # warm-up: oneDNN picks its kernels on the first calls
+    return config.patches_per_batch * feet / median_seconds(step, steps)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--dataset", default="data/default/dataset")
+    parser.add_argument("--steps", type=int, default=6)
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = _dataset(args.dataset, Path(tmp))
+        data = Dataset(folder)
+        table, weights = read_classes(folder, data.metadata["config_key"])
+        batches = PatchBatches(data, "train", table)
+        weights = torch.tensor(weights, dtype=torch.float32)
+        new = TrainConfig.from_profile("default")
+        old = replace(
+            new, patches_per_batch=32, feet_per_patch=1, channels_last=False, train_bf16=False
+        )
+        variants = {
+            "replaced step: 32 rows, NCHW, float32": old,
+            "grouped 8 x 13, NCHW, float32": replace(new, channels_last=False, train_bf16=False),
+            "grouped, channels_last, float32": replace(new, train_bf16=False),
+            "today: grouped, channels_last, bf16 if native": new,
+        }
+        rates = {
+            name: rows_per_second(batches, weights, c, args.steps) for name, c in variants.items()
+        }
+    print(f"torch {torch.__version__}, {args.threads} threads; native bf16: {native_bf16()}")
+    reference = rates["replaced step: 32 rows, NCHW, float32"]
+    for name, rate in rates.items():
+        print(f"{name:>48}: {rate:7.1f} rows/s  ({rate / reference:.2f}x)")
+    ratio = rates["today: grouped, channels_last, bf16 if native"] / reference
+    verdict = "met" if ratio >= TARGET else "NOT met"
+    print(f"today / replaced: {ratio:.2f}x (target >= {TARGET}x: {verdict})")
+
+
+if __name__ == "__main__":
+    main()
