@@ -5,10 +5,11 @@ same test patches (eq. 13's RMSE, accuracy, feasible-cell RMSE, infeasible recal
 
     python benchmarks/ablation_train.py [--steps 600] [--patches 200] [--out /tmp/ablation]
 
-Needs ``data/default/dataset`` with its ``classes.json`` (notebooks 02 and 03). Variants: the
-profile as is; the expected squared class-distance term (lambda 0.01); dropout 0.1; a constant
-learning rate instead of warm-up + cosine; batches of 32 single-foot rows (no grouping); 16
-patches with 4 of their feet each.
+Needs ``data/default/dataset`` with its ``classes.json`` (notebooks 02 and 03). Variants
+(:data:`VARIANTS`): patch-grouped batches of 8 patches x 13 feet, with the expected squared
+class-distance term (lambda 0.01), with dropout 0.1, with a constant learning rate instead of
+warm-up + cosine; 16 x 4, 32 x 2 and 32 x 1 batches; 32 x 1 with the distance term. Runs are
+kept in ``--out`` and reused when rerun with the same budget.
 """
 
 from __future__ import annotations
@@ -27,23 +28,39 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+#: name -> (run folder, overrides of the default profile's training); every variant states its
+#: batch and loss in full, so that the table does not change meaning when the profile does.
 VARIANTS = {
-    "profile": {},
-    "distance term 0.01": {"distance_loss": 0.01},
-    "dropout 0.1": {"dropout": 0.1},
-    "constant lr": {"lr_schedule": "constant", "warmup_steps": 0},
-    "rows of 32, one foot": {"patches_per_batch": 32, "feet_per_patch": 1},
-    "16 patches x 4 feet": {"patches_per_batch": 16, "feet_per_patch": 4},
-    "32 patches x 2 feet": {"patches_per_batch": 32, "feet_per_patch": 2},
-    "rows of 32 + distance 0.01": {
-        "patches_per_batch": 32,
-        "feet_per_patch": 1,
-        "distance_loss": 0.01,
-    },
+    "8 patches x 13 feet": ("profile", {"patches_per_batch": 8, "feet_per_patch": 13}),
+    "8 x 13 + distance term 0.01": (
+        "distance_term_0.01",
+        {"patches_per_batch": 8, "feet_per_patch": 13, "distance_loss": 0.01},
+    ),
+    "8 x 13 + dropout 0.1": (
+        "dropout_0.1",
+        {"patches_per_batch": 8, "feet_per_patch": 13, "dropout": 0.1},
+    ),
+    "8 x 13, constant lr": (
+        "constant_lr",
+        {
+            "patches_per_batch": 8,
+            "feet_per_patch": 13,
+            "lr_schedule": "constant",
+            "warmup_steps": 0,
+        },
+    ),
+    "16 patches x 4 feet": ("16_patches_x_4_feet", {"patches_per_batch": 16, "feet_per_patch": 4}),
+    "32 patches x 2 feet": ("32_patches_x_2_feet", {"patches_per_batch": 32, "feet_per_patch": 2}),
+    "32 patches x 1 foot": ("rows_of_32_one_foot", {"patches_per_batch": 32, "feet_per_patch": 1}),
+    "32 x 1 + distance term 0.01 (default)": (
+        "rows_of_32_+_distance_0.01",
+        {"patches_per_batch": 32, "feet_per_patch": 1, "distance_loss": 0.01},
+    ),
 }
+_BASE = {"distance_loss": 0.0, "dropout": 0.0, "lr_schedule": "cosine"}
 
 
-def run(name: str, overrides: dict, steps: int, patches: int, out: str) -> dict:
+def run(name: str, steps: int, patches: int, out: str) -> dict:
     import torch
 
     from replicate.checkpoint import load_checkpoint, model_from_checkpoint
@@ -61,8 +78,9 @@ def run(name: str, overrides: dict, steps: int, patches: int, out: str) -> dict:
         "warmup_steps": min(profile.warmup_steps, steps // 10),
         "train_minutes": 0.0,
     }
-    config = replace(profile, **{**budget, **overrides})
-    folder = Path(out) / name.replace(" ", "_").replace(",", "")
+    folder_name, overrides = VARIANTS[name]
+    config = replace(profile, **{**budget, **_BASE, **overrides})
+    folder = Path(out) / folder_name
     t0 = time.perf_counter()
     best = train(dataset_dir("default"), folder, config, resume=True, progress=False)
     seconds = time.perf_counter() - t0
@@ -88,13 +106,14 @@ def main() -> None:
     args = parser.parse_args()
     names = args.only or list(VARIANTS)
     with ProcessPoolExecutor(2) as pool:
-        futures = [
-            pool.submit(run, n, VARIANTS[n], args.steps, args.patches, args.out) for n in names
-        ]
+        futures = [pool.submit(run, n, args.steps, args.patches, args.out) for n in names]
         results = [f.result() for f in futures]
-    print(
-        f"equal budget: {args.steps} steps; test metrics on {args.patches} test patches x 13 feet"
-    )
+    lines = [
+        f"Equal budget: {args.steps} optimiser steps of the `default` training on its dataset; "
+        f"test metrics on {args.patches} test patches x 13 feet (`benchmarks/ablation_train.py`, "
+        f"{_cpu()}, one thread per run, two runs at a time).",
+        "",
+    ]
     keys = (
         "rmse",
         "accuracy",
@@ -102,14 +121,28 @@ def main() -> None:
         "feasible_accuracy",
         "infeasible_recall",
         "infeasible_as_cheap",
-        "seconds",
     )
-    print("| variant | " + " | ".join(keys) + " |")
-    print("|" + " --- |" * (len(keys) + 1))
+    lines.append("| variant | " + " | ".join(keys) + " |")
+    lines.append("|" + " --- |" * (len(keys) + 1))
     for r in results:
-        print(f"| {r['variant']} | " + " | ".join(f"{r[k]:.3f}" for k in keys) + " |")
-    Path(args.out).mkdir(parents=True, exist_ok=True)
-    (Path(args.out) / "ablation.json").write_text(json.dumps(results, indent=1))
+        lines.append(f"| {r['variant']} | " + " | ".join(f"{r[k]:.3f}" for k in keys) + " |")
+    print("\n".join(lines))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "ablation_train.json").write_text(json.dumps(results, indent=1))
+    (out / "ablation_train.md").write_text("\n".join(lines) + "\n")
+
+
+def _cpu() -> str:
+    import platform
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
 
 
 if __name__ == "__main__":

@@ -1,9 +1,11 @@
 """Benchmark: training throughput (rows per second) of one optimiser step on this CPU.
 
-Measures, in the same run and on the same data, today's training step (patch-grouped batches: 8
-patches x 13 feet, the encoder once per patch, channels_last, bf16 autocast where the CPU has
-native bf16) against the step it replaced (32 single-foot rows, NCHW, float32), and each lever
-alone: grouping, channels_last, bf16. Target: >= 2x the replaced step's rows per second.
+Measures, in the same run and on the same data, the step the rewrite replaced (32 single-foot
+rows, NCHW, float32) against patch-grouped batches (8 patches x 13 feet, the encoder once per
+patch) with each lever added (channels_last, bf16 autocast where the CPU has native bf16), and
+the ``default`` profile's step (32 patches x 1 foot, channels_last, bf16 if native: the layout
+that learned most per second in ``benchmarks/ablation_train.py``). Target: the grouped step
+>= 2x the replaced step's rows per second.
 
     python benchmarks/bench_train.py [--dataset data/default/dataset] [--steps 6] [--threads 2]
 
@@ -78,26 +80,36 @@ def main() -> None:
         table, weights = read_classes(folder, data.metadata["config_key"])
         batches = PatchBatches(data, "train", table)
         weights = torch.tensor(weights, dtype=torch.float32)
-        new = TrainConfig.from_profile("default")
+        profile = TrainConfig.from_profile("default")
         old = replace(
-            new, patches_per_batch=32, feet_per_patch=1, channels_last=False, train_bf16=False
+            profile, patches_per_batch=32, feet_per_patch=1, channels_last=False, train_bf16=False
         )
+        grouped = replace(profile, patches_per_batch=8, feet_per_patch=13)
         variants = {
-            "replaced step: 32 rows, NCHW, float32": old,
-            "grouped 8 x 13, NCHW, float32": replace(new, channels_last=False, train_bf16=False),
-            "grouped, channels_last, float32": replace(new, train_bf16=False),
-            "today: grouped, channels_last, bf16 if native": new,
+            "replaced: 32 x 1, NCHW, float32": old,
+            "grouped 8 x 13, NCHW, float32": replace(
+                grouped, channels_last=False, train_bf16=False
+            ),
+            "grouped 8 x 13, channels_last, float32": replace(grouped, train_bf16=False),
+            "grouped 8 x 13, channels_last, bf16 if native": grouped,
+            "default 32 x 1, channels_last, float32": replace(profile, train_bf16=False),
+            "default 32 x 1, channels_last, bf16 if native": profile,
         }
         rates = {
-            name: rows_per_second(batches, weights, c, args.steps) for name, c in variants.items()
+            name: (rows_per_second(batches, weights, c, args.steps), c)
+            for name, c in variants.items()
         }
     print(f"torch {torch.__version__}, {args.threads} threads; native bf16: {native_bf16()}")
-    reference = rates["replaced step: 32 rows, NCHW, float32"]
-    for name, rate in rates.items():
-        print(f"{name:>48}: {rate:7.1f} rows/s  ({rate / reference:.2f}x)")
-    ratio = rates["today: grouped, channels_last, bf16 if native"] / reference
+    reference = rates["replaced: 32 x 1, NCHW, float32"][0]
+    for name, (rate, config) in rates.items():
+        feet = min(config.feet_per_patch, 13)
+        print(
+            f"{name:>46}: {rate:6.1f} rows/s, {rate / feet:6.1f} patches/s, "
+            f"{1e3 * config.patches_per_batch * feet / rate:5.0f} ms/step ({rate / reference:.2f}x)"
+        )
+    ratio = rates["grouped 8 x 13, channels_last, bf16 if native"][0] / reference
     verdict = "met" if ratio >= TARGET else "NOT met"
-    print(f"today / replaced: {ratio:.2f}x (target >= {TARGET}x: {verdict})")
+    print(f"grouped / replaced rows per second: {ratio:.2f}x (target >= {TARGET}x: {verdict})")
 
 
 if __name__ == "__main__":
