@@ -29,6 +29,24 @@ def small_dataset(tmp_path_factory) -> Path:
     return out
 
 
+def tiny_training(**overrides):
+    """A training config small enough for the small dataset: 2 patches x 4 feet a step,
+    validating every 2 steps on 2 patches, float32 NCHW (fast and the same on every CPU)."""
+    from replicate.train import TrainConfig
+
+    fields = {
+        "train_steps": 4,
+        "patches_per_batch": 2,
+        "feet_per_patch": 4,
+        "warmup_steps": 1,
+        "validation_every": 2,
+        "validation_patches": 2,
+        "channels_last": False,
+        "train_bf16": False,
+    }
+    return TrainConfig(**{**fields, **overrides})
+
+
 def training_batch(dataset_dir: Path, patches: int):
     """The first ``patches`` training patches of a dataset with all their feet, as grouped
     tensors, with its class weights and table.

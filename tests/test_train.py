@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from conftest import training_batch
+from conftest import tiny_training, training_batch
 
 from replicate.checkpoint import CheckpointError, load_checkpoint, model_from_checkpoint
 from replicate.foot import training_feet
@@ -26,16 +26,7 @@ from replicate.train import (
     weighted_loss,
 )
 
-TINY = TrainConfig(
-    train_steps=4,
-    patches_per_batch=2,
-    feet_per_patch=4,
-    warmup_steps=1,
-    validation_every=2,
-    validation_patches=2,
-    channels_last=False,
-    train_bf16=False,
-)
+TINY = tiny_training()
 
 
 def test_weighted_loss_is_eq11_with_the_ordinal_factor():

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import tiny_training
 
 from replicate.checkpoint import (
     CheckpointError,
@@ -19,18 +20,9 @@ from replicate.checkpoint import (
     save_checkpoint,
 )
 from replicate.shards import CorruptShard, Dataset, write_shard
-from replicate.train import TrainConfig, train
+from replicate.train import train
 
-TINY = TrainConfig(
-    train_steps=2,
-    patches_per_batch=2,
-    feet_per_patch=4,
-    warmup_steps=0,
-    validation_every=2,
-    validation_patches=2,
-    channels_last=False,
-    train_bf16=False,
-)
+TINY = tiny_training(train_steps=2, warmup_steps=0)
 
 
 @pytest.fixture

@@ -38,7 +38,7 @@ from replicate.environ import temporary_environ
 from replicate.paths import data_dir, figures_dir, notebooks_dir, project_root, runs_dir
 from replicate.profiles import PROFILES, as_dict, get_profile
 from replicate.progress import PREFIX
-from replicate.results import RESULTS_MD, ROWS, lookup, write_results_md
+from replicate.results import RESULTS_MD, ROWS, ours, write_results_md
 from replicate.storage import atomic_write_json, read_json
 
 RESULTS_FILE = "results.json"
@@ -309,11 +309,7 @@ def summary_lines(
     lines = [f"Results, {profile_name} profile (ours beside the paper's):", ""]
     lines += ["| result | ours | paper |", "| --- | --- | --- |"]
     for row in ROWS:
-        try:
-            ours = row.render(*(lookup(merged, key) for key in row.keys))
-        except KeyError:
-            ours = "not run"
-        lines.append(f"| {row.what} | {ours} | {row.paper} |")
+        lines.append(f"| {row.what} | {ours(row, merged)} | {row.paper} |")
     recorded = merged.get("notebook_seconds", {})
     width = max(len(nb.stem) for nb in notebooks)
     lines += ["", "Wall time per notebook:"]

@@ -38,6 +38,14 @@ class Row:
     note: str
 
 
+def ours(row: Row, results: dict[str, Any]) -> str:
+    """A row's value rendered from ``results``, or ``"not run"`` when a key is missing."""
+    try:
+        return row.render(*(lookup(results, key) for key in row.keys))
+    except KeyError:
+        return "not run"
+
+
 def lookup(results: dict[str, Any], key: str) -> Any:
     """The value at a dotted path (``"05_rmse_heatmap.network.test.rmse"``); KeyError if absent.
     List elements are selected by ``field=value[&field=value]`` segments
@@ -255,11 +263,7 @@ def render_results(results: dict[str, Any]) -> str:
         "| --- | --- | --- | --- |",
     ]
     for row in ROWS:
-        try:
-            ours = row.render(*(lookup(results, key) for key in row.keys))
-        except KeyError:
-            ours = "not run"
-        lines.append(f"| {row.what} | {ours} | {row.paper} | {row.note} |")
+        lines.append(f"| {row.what} | {ours(row, results)} | {row.paper} | {row.note} |")
     seconds = results.get("notebook_seconds", {})
     if seconds:
         times = ", ".join(f"{k} {v:.0f}" for k, v in sorted(seconds.items()))
