@@ -1,12 +1,22 @@
-"""Benchmark: one foothold plan on one 40 x 40 map, batch 1, for each planner (Sec. VII-C).
+"""Benchmark: foothold planning latency per planner, one 40 x 40 map and a batch of four (the
+legs of a gait cycle), issue #17 (paper Sec. VII-C).
 
-Prints the median latency of the CNN planner (frozen network), the oracle (exact J_K + J_e) and the
-point-contact baseline on the example patch, with references measured in the same run: the CNN
-planner on the eager network, and the baseline's score computed one candidate at a time
-(smoothing, PCA normal, score per cell, as a per-candidate planner does) over the cells of its
-search disc. Targets: CNN <= the paper's onboard latency (``replicate.paper.LATENCY_MS``), oracle
-<= 2 ms, baseline <= 2 ms. The CNN planner uses ``data/<profile>/model/best.pt`` when it exists,
-else an untrained network of the same shape.
+Medians of whole ``plan`` / ``plan_many`` calls (inputs' checks, mirroring, network or exact
+cost, smoothing, distance term, argmin) on example patches, with today's implementation measured
+in the same run as the reference:
+
+- CNN planner, side by side: the eager network (the reference; today's planner before the frozen
+  graph), the frozen TorchScript graph (``optimise_for_inference``, the package's default) with
+  two and with one intra-op thread, the frozen graph in channels_last, oneDNN fusion
+  (``torch.jit.optimize_for_inference``), ONNX Runtime (``replicate.export.OnnxPlanner``, the
+  optional extra ``onnx``) with one and two threads, and ONNX Runtime on an int8 graph (static
+  quantisation, QDQ, calibrated on 32 patches). Each with its largest probability gap to eager.
+- Oracle: today's J_K (``_reference.ReferenceOracle``) and the package's, the same cost maps.
+- Baseline: the package's (unchanged by #17) and the per-candidate reference.
+
+Targets: CNN <= the paper's onboard latency (``replicate.paper.LATENCY_MS``, 8.5 ms), oracle and
+baseline <= 2 ms. The CNN uses ``data/<profile>/model/best.pt`` when it exists, else an untrained
+network of the same shape (the same work).
 
     python benchmarks/bench_planners.py [--profile default] [--repeats 50]
 """
@@ -17,10 +27,15 @@ from _common import median_seconds  # first: sets one BLAS thread before NumPy l
 
 # isort: split
 import argparse
+import logging
+import platform
+import tempfile
 import warnings
+from pathlib import Path
 
 import numpy as np
 import torch
+from _reference import ReferenceOracle
 
 from replicate.evaluate import nominal_cell
 from replicate.foot import SOFT
@@ -34,6 +49,7 @@ from replicate.terrain import example_patch
 
 #: CNN: the paper's onboard latency (Sec. VII-C); oracle and baseline: our own targets.
 TARGETS_MS = {"cnn": LATENCY_MS["cnn_per_map"], "oracle": 2.0, "baseline": 2.0}
+LEGS = ("LF", "RF", "LH", "RH")
 
 
 def per_candidate_scores(elevation: np.ndarray, cells: np.ndarray, res: float = 0.02) -> np.ndarray:
@@ -58,61 +74,186 @@ def per_candidate_scores(elevation: np.ndarray, cells: np.ndarray, res: float = 
     return out
 
 
+def _frozen(eager: torch.nn.Module, channels_last: bool = False, onednn: bool = False):
+    """The frozen TorchScript graph, optionally in channels_last and/or with oneDNN fusion."""
+    if not channels_last and not onednn:
+        return optimise_for_inference(eager)
+    model = eager
+    example = (torch.zeros(1, 1, 40, 40), torch.zeros(1, 2))
+    if channels_last:
+        import copy
+
+        model = copy.deepcopy(eager).to(memory_format=torch.channels_last).eval()
+    with torch.no_grad():
+        graph = torch.jit.freeze(torch.jit.trace(model, example, check_trace=False))
+        if onednn:
+            graph = torch.jit.optimize_for_inference(graph)
+        for _ in range(3):
+            graph(*example)
+    return graph
+
+
+def _int8(onnx_path: Path, patches: np.ndarray, out: Path) -> Path:
+    """Static int8 quantisation (QDQ, per channel) of the exported graph, calibrated on patches."""
+    from onnxruntime.quantization import (
+        CalibrationDataReader,
+        QuantFormat,
+        QuantType,
+        quantize_static,
+    )
+
+    class Reader(CalibrationDataReader):
+        def __init__(self) -> None:
+            feet = np.random.default_rng(1).uniform(-2.4, 2.4, (len(patches), 2))
+            self.rows = iter(
+                {"elevation": p[None, None].astype(np.float32), "foot": f[None].astype(np.float32)}
+                for p, f in zip(patches, feet, strict=True)
+            )
+
+        def get_next(self):
+            return next(self.rows, None)
+
+    quantize_static(
+        str(onnx_path),
+        str(out),
+        Reader(),
+        quant_format=QuantFormat.QDQ,
+        per_channel=True,
+        activation_type=QuantType.QUInt8,
+        weight_type=QuantType.QInt8,
+    )
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--profile", default="default")
     parser.add_argument("--repeats", type=int, default=50)
     args = parser.parse_args()
-    warnings.filterwarnings("ignore", category=UserWarning)
-    torch.set_num_threads(2)  # the network's intra-op threads (NumPy's BLAS stays at one)
+    warnings.filterwarnings("ignore")
+    logging.disable(logging.WARNING)  # the quantiser's notes
     best = data_dir(args.profile) / "model" / "best.pt"
     if best.exists():
-        cnn, oracle, source = (
-            CnnPlanner.from_checkpoint(best),
-            OraclePlanner.from_checkpoint(best),
-            str(best),
-        )
+        cnn = CnnPlanner.from_checkpoint(best)
+        oracle, source = OraclePlanner.from_checkpoint(best), str(best)
+        reference_oracle = ReferenceOracle.from_checkpoint(best)
     else:
         torch.manual_seed(0)
         eager = FootholdNet().eval()
         table = merge_levels(np.ones(256), 17)
         cnn = CnnPlanner(optimise_for_inference(eager), table, eager=eager)
-        oracle, source = OraclePlanner(), "an untrained network"
-    patch = example_patch(np.random.default_rng(0), hip_height=0.54).astype(np.float64)
-    nominal = nominal_cell(patch.shape)
-    planners = {
-        "cnn": cnn,
-        "cnn (eager, reference)": CnnPlanner(cnn.eager, cnn.table),
+        oracle, reference_oracle = OraclePlanner(), ReferenceOracle()
+        source = "an untrained network"
+    rng = np.random.default_rng(0)
+    patches = [example_patch(rng, hip_height=h).astype(np.float64) for h in (0.44, 0.5, 0.54, 0.56)]
+    patch, nominal = patches[2], nominal_cell(patches[2].shape)
+    nominals = [nominal] * 4
+    cpu = platform.processor() or platform.machine()
+    try:
+        cpu = next(
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        )
+    except (OSError, StopIteration):
+        pass
+    print(f"CPU: {cpu}; network: {source}; BLAS 1 thread; example patches, hips 0.44-0.56 m")
+
+    eager_net = cnn.eager
+    kw = {"height_range": cnn.height_range}
+    levers: dict[str, tuple[object, int]] = {
+        "cnn eager (reference)": (CnnPlanner(eager_net, cnn.table, **kw), 2),
+        "cnn frozen TorchScript, 2 threads": (CnnPlanner(_frozen(eager_net), cnn.table, **kw), 2),
+        "cnn frozen TorchScript, 1 thread": (CnnPlanner(_frozen(eager_net), cnn.table, **kw), 1),
+        "cnn frozen + channels_last, 2 thr": (
+            CnnPlanner(_frozen(eager_net, channels_last=True), cnn.table, **kw),
+            2,
+        ),
+        "cnn frozen + oneDNN fusion, 2 thr": (
+            CnnPlanner(_frozen(eager_net, onednn=True), cnn.table, **kw),
+            2,
+        ),
+    }
+    tmp = Path(tempfile.mkdtemp())
+    try:
+        from replicate.export import OnnxPlanner, export_onnx
+
+        path = export_onnx(CnnPlanner(eager_net, cnn.table, eager=eager_net, **kw), tmp / "b.onnx")
+        for threads in (1, 2):
+            levers[f"cnn ONNX Runtime, {threads} thread(s)"] = (OnnxPlanner(path, threads), 2)
+        calibration = np.stack([example_patch(rng, hip_height=0.5) for _ in range(32)])
+        int8 = _int8(path, calibration, tmp / "b.int8.onnx")
+        levers["cnn ONNX Runtime int8, 1 thread"] = (OnnxPlanner(int8, 1), 2)
+    except ImportError as err:
+        print(f"(ONNX levers left out: {err})")
+
+    x = np.stack(patches)[:, None].astype(np.float32)
+    f = np.array([[SOFT.cp, SOFT.cr]] * 4, dtype=np.float32)
+    reference_p = levers["cnn eager (reference)"][0].probabilities(x, f)
+    results: dict[str, tuple[float, float]] = {}
+    print(f"{'planner':>36}  {'1 map [ms]':>10}  {'4 maps [ms]':>11}  max |p - p_eager|")
+    for name, (planner, threads) in levers.items():
+        torch.set_num_threads(threads)
+        gap = float(np.abs(planner.probabilities(x, f) - reference_p).max())
+        for _ in range(3):
+            planner.plan(patch, nominal, SOFT)
+            planner.plan_many(patches, nominals, SOFT, LEGS)
+        one = median_seconds(lambda p=planner: p.plan(patch, nominal, SOFT), args.repeats)
+        four = median_seconds(
+            lambda p=planner: p.plan_many(patches, nominals, SOFT, LEGS), args.repeats
+        )
+        results[name] = (one, four)
+        print(f"{name:>36}  {one * 1e3:10.2f}  {four * 1e3:11.2f}  {gap:.1e}")
+    torch.set_num_threads(2)
+
+    others = {
+        "oracle, today's J_K (reference)": reference_oracle,
         "oracle": oracle,
         "baseline": BaselinePlanner(),
     }
-    print(f"network: {source}; torch 2 threads, BLAS 1; the example patch, hip at 0.54 m")
-    timings = {}
-    for name, planner in planners.items():
+    for name, planner in others.items():
         for _ in range(3):
             planner.plan(patch, nominal, SOFT)
-        timings[name] = median_seconds(lambda p=planner: p.plan(patch, nominal, SOFT), args.repeats)
-        target = TARGETS_MS.get(name)
-        verdict = ""
-        if target is not None:
-            met = "met" if timings[name] * 1e3 <= target else "NOT met"
-            verdict = f" (target <= {target} ms: {met})"
-        print(f"{name:>24}: median {timings[name] * 1e3:.2f} ms per map{verdict}")
-    print(f"{'':>24}  frozen vs eager: {timings['cnn (eager, reference)'] / timings['cnn']:.2f}x")
+        one = median_seconds(lambda p=planner: p.plan(patch, nominal, SOFT), args.repeats)
+        four = median_seconds(
+            lambda p=planner: p.plan_many(patches, nominals, SOFT, LEGS), args.repeats
+        )
+        results[name] = (one, four)
+        print(f"{name:>36}  {one * 1e3:10.2f}  {four * 1e3:11.2f}")
+    same = all(
+        np.array_equal(oracle.cost_map(p, SOFT), reference_oracle.cost_map(p, SOFT))
+        and oracle.plan(p, nominal, SOFT, leg).index
+        == reference_oracle.plan(p, nominal, SOFT, leg).index
+        for p in patches
+        for leg in LEGS
+    )
+    print(f"{'':>36}  oracle: the same cost maps and choices as today's: {same}")
+    speedup = results["oracle, today's J_K (reference)"][0] / results["oracle"][0]
+    print(f"{'':>36}  oracle speed-up: {speedup:.2f}x")
+
+    default = results["cnn frozen TorchScript, 2 threads"][0] * 1e3
+    fastest = min((v[0], k) for k, v in results.items() if k.startswith("cnn"))
+    for name, value in (
+        ("cnn (package default: frozen TorchScript)", default),
+        (f"cnn (fastest: {fastest[1]})", fastest[0] * 1e3),
+        ("oracle", results["oracle"][0] * 1e3),
+        ("baseline", results["baseline"][0] * 1e3),
+    ):
+        target = TARGETS_MS[name.split()[0]]
+        verdict = "met" if value <= target else "NOT met"
+        print(f"target {name}: {value:.2f} ms per map (<= {target} ms: {verdict})")
+
     i, j = np.indices(patch.shape)
     cells = np.argwhere(np.hypot(i - nominal[0], j - nominal[1]) * 0.02 <= 0.175)
     loop = median_seconds(lambda: per_candidate_scores(patch, cells), 3)
-    # Same answer: the per-candidate scores equal the vectorised map's where every neighbour
-    # lies inside the map (the vectorised kernel treats cells beyond the border as missing).
     interior = np.all((cells >= 3) & (cells < np.array(patch.shape) - 3), axis=1)
     vectorised = BaselinePlanner().traversability(patch)["score"][tuple(cells[interior].T)]
     gap = float(np.abs(per_candidate_scores(patch, cells[interior]) - vectorised).max())
     print(
-        f"{'baseline per candidate':>24}: {loop / len(cells) * 1e3:.3f} ms per candidate "
-        f"({len(cells)} candidates of the search disc, {loop / timings['baseline']:.1f}x the "
-        "vectorised whole map)"
+        f"baseline per candidate: {loop / len(cells) * 1e3:.3f} ms per candidate "
+        f"({len(cells)} candidates, {loop / results['baseline'][0]:.1f}x the vectorised map); "
+        f"largest |per-candidate - vectorised| score: {gap:.1e} (interior cells)"
     )
-    print(f"{'':>24}  largest |per-candidate - vectorised| score: {gap:.1e} (interior cells)")
     low, high = LATENCY_MS["baseline_per_candidate"]
     print(
         f"paper: CNN {LATENCY_MS['cnn_per_map']} ms per map onboard; "

@@ -267,3 +267,71 @@ def test_baseline_config_rejects_non_positive_radii_and_thresholds():
     with pytest.raises(ValueError, match="height_offset"):
         BaselineConfig(height_offset=float("nan"))
     BaselineConfig(height_offset=0.0, step_filter=True)  # zero offset and the step filter are fine
+
+
+def _expectations():
+    from pathlib import Path
+
+    return np.load(Path(__file__).parent / "expectations" / "planners.npz")
+
+
+def test_oracle_and_baseline_give_the_results_recorded_before_the_latency_work():
+    """Issue #17: the faster J_K (one forward kinematics for both collision checks, the
+    self-collision broad phase in one product per joint) and any later speed-up keep the oracle's
+    cost maps and choices and the baseline's choices of the code before it
+    (``tests/expectations/make_planner_expectations.py``): 27 maps of every tile kind, missing
+    cells, four legs, two feet."""
+    from replicate.evaluate import nominal_cell
+    from replicate.kinematics import kinematic_terms
+
+    d = _expectations()
+    oracle, baseline = OraclePlanner(), BaselinePlanner()
+    nominal = nominal_cell((40, 40))
+    legs = ("LF", "RF", "LH", "RH")
+    for k, h in enumerate(d["elevation"]):
+        terms = kinematic_terms(h)
+        for name in ("reachable", "leg_collision", "self_collision"):
+            np.testing.assert_array_equal(getattr(terms, name), d[name][k], err_msg=name)
+        np.testing.assert_allclose(terms.margin, d["margin"][k], rtol=0, atol=1e-12)
+        for f, foot in enumerate((SOFT, BALL)):
+            cost = oracle.cost_map(h, foot)
+            np.testing.assert_allclose(cost, d["oracle_cost"][k, f], rtol=0, atol=1e-9)
+            for n, leg in enumerate(legs):
+                assert oracle.plan(h, nominal, foot, leg).index == tuple(d["oracle_index"][k, f, n])
+        np.testing.assert_allclose(baseline.cost_map(h, SOFT), d["baseline_cost"][k], atol=1e-12)
+        for n, leg in enumerate(legs):
+            choice = baseline.plan(h, nominal, SOFT, leg)
+            assert choice.index == tuple(d["baseline_index"][k, n])
+            assert choice.feasible == d["baseline_feasible"][k, n]
+
+
+def test_self_collision_with_shared_frames_equals_its_own_forward_kinematics():
+    from replicate.kinematics import leg_kinematics
+    from replicate.kinematics.collision import self_collision
+
+    kin = leg_kinematics("LF")
+    q = np.random.default_rng(3).uniform(kin.lower_limits, kin.upper_limits, (3000, 3))
+    alone = self_collision(kin, q)
+    assert alone.sum() >= 5
+    np.testing.assert_array_equal(self_collision(kin, q, kin.joint_frames(q)), alone)
+
+
+def test_plan_many_equals_one_plan_per_leg():
+    """The four legs of a gait cycle in one call (one network batch for the CNN planner)."""
+    from replicate.evaluate import nominal_cell
+
+    d = _expectations()
+    maps = [d["elevation"][k] for k in (0, 5, 24, 26)]
+    legs = ["LF", "RF", "LH", "RH"]
+    nominals = [nominal_cell((40, 40))] * 4
+    torch.manual_seed(0)
+    cnn = CnnPlanner(FootholdNet().eval(), merge_levels(np.ones(256), 17))
+    for planner in (cnn, OraclePlanner(), BaselinePlanner()):
+        many = planner.plan_many(maps, nominals, SOFT, legs)
+        for choice, h, nominal, leg in zip(many, maps, nominals, legs, strict=True):
+            one = planner.plan(h, nominal, SOFT, leg)
+            assert choice.index == one.index and choice.feasible == one.feasible
+            np.testing.assert_allclose(choice.cost_map, one.cost_map, rtol=0, atol=1e-4)
+    assert cnn.plan_many([], [], SOFT, []) == []
+    with pytest.raises(ValueError, match="legs"):
+        cnn.plan_many(maps, nominals, SOFT, legs[:2])

@@ -138,6 +138,25 @@ class _Planner:
         )
         return self._choice(elevation, mirror_map(cost, leg), mirror_map(total, leg), nominal)
 
+    def plan_many(
+        self,
+        elevations: Sequence[np.ndarray],
+        nominals: Sequence[tuple[int, int]],
+        foot: FootShape,
+        legs: Sequence[str],
+    ) -> list[FootholdChoice]:
+        """:meth:`plan` of several maps in one call (e.g. the four legs of a gait cycle, each on
+        its own hip-centred map); the same choices as one :meth:`plan` per map. The CNN planner
+        runs its network once on the batch."""
+        if not len(elevations) == len(nominals) == len(legs):
+            raise ValueError(
+                f"{len(elevations)} maps, {len(nominals)} nominals and {len(legs)} legs"
+            )
+        return [
+            self.plan(e, n, foot, leg)
+            for e, n, leg in zip(elevations, nominals, legs, strict=True)
+        ]
+
     def _choice(
         self, elevation: np.ndarray, cost: np.ndarray, total: np.ndarray, nominal: tuple[int, int]
     ) -> FootholdChoice:
@@ -281,15 +300,53 @@ class CnnPlanner(_Planner):
             outside = np.zeros_like(missing)
             median = np.nanmedian(maps, axis=(1, 2), keepdims=True)
         filled = np.where(missing, median, maps)
-        filled = np.nan_to_num(filled, nan=0.0)
-        x = torch.from_numpy(np.ascontiguousarray(filled, dtype=np.float32))[:, None]
-        f = torch.tensor([[foot.cp, foot.cr] for foot in feet], dtype=torch.float32)
-        with torch.inference_mode():
-            p = torch.softmax(self.model(x, f), dim=1).numpy()
+        filled = np.ascontiguousarray(np.nan_to_num(filled, nan=0.0), dtype=np.float32)[:, None]
+        f = np.array([[foot.cp, foot.cr] for foot in feet], dtype=np.float32).reshape(-1, 2)
+        p = self.probabilities(filled, f)
         return np.where(missing | outside, np.inf, expected_levels(p, self.table))
+
+    def probabilities(self, elevations: np.ndarray, feet: np.ndarray) -> np.ndarray:
+        """Class probabilities ``(N, C, H, W)`` of the network's inputs: elevations
+        ``(N, 1, H, W)`` float32 without NaN (missing cells filled), feet ``(N, 2)`` float32."""
+        x, f = torch.from_numpy(elevations), torch.from_numpy(feet)
+        with torch.inference_mode():
+            return torch.softmax(self.model(x, f), dim=1).numpy()
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
         return self.cost_maps(elevation[None], [foot])[0]
+
+    def plan_many(
+        self,
+        elevations: Sequence[np.ndarray],
+        nominals: Sequence[tuple[int, int]],
+        foot: FootShape,
+        legs: Sequence[str],
+    ) -> list[FootholdChoice]:
+        if not len(elevations) == len(nominals) == len(legs):
+            raise ValueError(
+                f"{len(elevations)} maps, {len(nominals)} nominals and {len(legs)} legs"
+            )
+        if not len(elevations):
+            return []
+        elevations = [check_elevation(e) for e in elevations]
+        nominals = [check_nominal(e.shape, n) for e, n in zip(elevations, nominals, strict=True)]
+        for leg in legs:
+            check_leg(leg)
+        mirrored = np.stack([mirror_map(e, leg) for e, leg in zip(elevations, legs, strict=True)])
+        costs = self.cost_maps(mirrored, [foot] * len(mirrored))
+        choices = []
+        for elevation, nominal, leg, cost in zip(elevations, nominals, legs, costs, strict=True):
+            total = foothold_total(
+                cost,
+                mirror_index(nominal, elevation.shape, leg),
+                self.alpha_d_levels,
+                self.resolution,
+                self.smoothing,
+            )
+            choices.append(
+                self._choice(elevation, mirror_map(cost, leg), mirror_map(total, leg), nominal)
+            )
+        return choices
 
 
 @dataclass(frozen=True)

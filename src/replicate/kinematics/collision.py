@@ -131,8 +131,10 @@ def leg_terrain_collision(
     q: np.ndarray,
     elevation: np.ndarray,
     resolution: float,
+    frames: list[tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> np.ndarray:
-    """Whether the leg at ``q (N, 3)`` hits the terrain of a map centred on its hip, ``(N,)``."""
+    """Whether the leg at ``q (N, 3)`` hits the terrain of a map centred on its hip, ``(N,)``;
+    ``frames``: ``kin.joint_frames(q)`` when the caller has them already."""
     points = leg_collision_points(kin.leg)
     sx, sy = elevation.shape
     heights = np.where(np.isnan(elevation), -np.inf, elevation)
@@ -142,7 +144,8 @@ def leg_terrain_collision(
     stack = np.stack(max_filters(heights, filter_cells)).ravel()
     highest = float(stack.max())
     hit = np.zeros(len(q), dtype=bool)
-    for joint, (rotation, translation) in enumerate(kin.joint_frames(q)):
+    frames = kin.joint_frames(q) if frames is None else frames
+    for joint, (rotation, translation) in enumerate(frames):
         lo, hi = points.slices[joint]
         if lo == hi:
             continue
@@ -268,38 +271,82 @@ def _point_groups(leg: str) -> list[tuple[int, np.ndarray, np.ndarray, float]]:
     return groups
 
 
-def self_collision(kin: LegKinematics, q: np.ndarray) -> np.ndarray:
+def self_collision(
+    kin: LegKinematics,
+    q: np.ndarray,
+    frames: list[tuple[np.ndarray, np.ndarray]] | None = None,
+) -> np.ndarray:
     """Whether the leg at ``q (N, 3)`` intersects the base or the other legs (standing), ``(N,)``:
     a collision point of the leg closer to an enabled obstacle than its radius.
 
     Bounding spheres prune the work: each collision object's points against each obstacle's
-    sphere first, the exact primitive distance only for the points of the pairs that pass.
+    sphere first (all objects of a joint in one product), the exact primitive distance only for
+    the points of the pairs that pass. ``frames``: ``kin.joint_frames(q)`` when the caller has
+    them already (the kinematic cost shares them with the terrain check).
     """
     points = leg_collision_points(kin.leg, terrain=False)
     obstacles = self_collision_obstacles(kin.leg)
     hit = np.zeros(len(q), dtype=bool)
     if not len(q) or not len(obstacles.names):
         return hit
-    frames = kin.joint_frames(q)
-    for joint, index, centre, extent in _point_groups(kin.leg):
-        enabled = obstacles.enabled[index]  # (k, M)
-        candidates = np.flatnonzero(enabled.any(axis=0))
-        if not len(candidates):
-            continue
+    frames = kin.joint_frames(q) if frames is None else frames
+    for joint, groups, centres, reach2 in _broad_phase(kin.leg):
         rotation, translation = frames[joint]
-        middle = rotation @ centre + translation  # (N, 3)
-        to_obstacle = middle[:, None, :] - obstacles.centre[candidates]  # (N, m, 3)
-        reach = obstacles.bound[candidates] + extent
-        n, c = np.nonzero(np.einsum("nma,nma->nm", to_obstacle, to_obstacle) < reach**2)
-        if not len(n):
+        # (N, G, 3) group centres in the base frame, then (N, G, M) squared distances to the
+        # obstacles' centres, as |c|^2 - 2 c.o + |o|^2 (BLAS products); the reach carries a slack
+        # far above that form's rounding, so a pair is never pruned by it, only checked exactly.
+        n = len(rotation)
+        middle = (rotation.reshape(3 * n, 3) @ centres.T).reshape(n, 3, -1).transpose(0, 2, 1)
+        middle = middle + translation[:, None]
+        d2 = np.einsum("nga,nga->ng", middle, middle)[:, :, None] - 2.0 * (
+            middle @ obstacles.centre.T
+        )
+        close = d2 < reach2
+        if not close.any():
             continue
-        m = candidates[c]
-        world = np.einsum("pab,kb->pka", rotation[n], points.local[index]) + translation[n, None]
-        diff = world - obstacles.centre[m, None]  # (P, k, 3)
-        frame = np.einsum("pka,pab->pkb", diff, obstacles.rotation[m])
-        k = len(index)
-        kinds, sizes = np.repeat(obstacles.kind[m], k), np.repeat(obstacles.size[m], k, axis=0)
-        d = primitive_distance(frame.reshape(-1, 3), kinds, sizes).reshape(-1, k)
-        touching = (d < points.radius[index]) & enabled[:, m].T
-        hit[n[touching.any(axis=1)]] = True
+        for g, index in enumerate(groups):
+            rows, m = np.nonzero(close[:, g])
+            if not len(rows):
+                continue
+            world = (
+                np.einsum("pab,kb->pka", rotation[rows], points.local[index])
+                + translation[rows, None]
+            )
+            diff = world - obstacles.centre[m, None]  # (P, k, 3)
+            frame = np.einsum("pka,pab->pkb", diff, obstacles.rotation[m])
+            k = len(index)
+            kinds, sizes = np.repeat(obstacles.kind[m], k), np.repeat(obstacles.size[m], k, axis=0)
+            d = primitive_distance(frame.reshape(-1, 3), kinds, sizes).reshape(-1, k)
+            touching = (d < points.radius[index]) & obstacles.enabled[index][:, m].T
+            hit[rows[touching.any(axis=1)]] = True
     return hit
+
+
+#: Added to the bounding spheres' reach in the broad phase [m]: only more exact checks.
+_BROAD_SLACK = 1e-6
+
+
+@functools.lru_cache(maxsize=4)
+def _broad_phase(leg: str) -> list[tuple[int, list[np.ndarray], np.ndarray, np.ndarray]]:
+    """Per joint: its collision objects' point indices, their bounding-sphere centres ``(G, 3)``
+    and the squared reach ``(G, M)`` to each obstacle (``-inf`` where no pair is enabled, so that
+    the sphere test fails), for :func:`self_collision` (cached per leg)."""
+    obstacles = self_collision_obstacles(leg)
+    by_joint: dict[int, list] = {}
+    for joint, index, centre, extent in _point_groups(leg):
+        enabled = obstacles.enabled[index].any(axis=0)  # (M,)
+        if not enabled.any():
+            continue
+        reach = obstacles.bound + extent + _BROAD_SLACK
+        # less |o|^2, which the broad phase leaves out of its squared distances
+        reach2 = np.where(enabled, reach**2 - np.sum(obstacles.centre**2, axis=1), -np.inf)
+        by_joint.setdefault(joint, []).append((index, centre, reach2))
+    return [
+        (
+            joint,
+            [index for index, _, _ in rows],
+            np.array([centre for _, centre, _ in rows]),
+            np.array([reach2 for _, _, reach2 in rows]),
+        )
+        for joint, rows in sorted(by_joint.items())
+    ]

@@ -95,9 +95,13 @@ def kinematic_terms(
     leg_hit = np.zeros(len(targets), dtype=bool)
     self_hit = np.zeros(len(targets), dtype=bool)
     if check.any():
-        self_hit[check] = self_collision(kin, q[check])
+        # One forward kinematics for both checks (the terrain check takes the rows it needs).
+        frames = kin.joint_frames(q[check])
+        self_hit[check] = self_collision(kin, q[check], frames)
+        free = ~self_hit[check]
         terrain = check & ~self_hit
-        leg_hit[terrain] = leg_terrain_collision(kin, q[terrain], elevation, resolution)
+        rows = frames if free.all() else [(r[free], t[free]) for r, t in frames]
+        leg_hit[terrain] = leg_terrain_collision(kin, q[terrain], elevation, resolution, rows)
     return KinematicTerms(
         margin=np.where(missing, np.nan, margin.reshape(shape)),
         reachable=reachable.reshape(shape) & ~missing,
