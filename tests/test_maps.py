@@ -60,3 +60,12 @@ def test_mirroring_flips_y_for_right_legs_and_x_for_hind_legs(leg, rng):
     for index in [(3, 5), (20, 39)]:
         assert m[mirror_index(index, h.shape, leg)] == h[index]
         assert mirror_index(mirror_index(index, h.shape, leg), h.shape, leg) == index
+
+
+def test_edge_pad_equals_numpy_pad():
+    from replicate.maps import edge_pad
+
+    a = np.random.default_rng(0).normal(size=(7, 5))
+    a[2, 3] = np.nan
+    for pad in (0, 1, 3, ((4, 3), (1, 1)), ((0, 2), (5, 0))):
+        np.testing.assert_array_equal(edge_pad(a, pad), np.pad(a, pad, mode="edge"))

@@ -33,7 +33,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import uniform_filter
 
 from replicate.foot import FootShape
-from replicate.maps import check_elevation, check_resolution
+from replicate.maps import check_elevation, check_resolution, edge_pad
 
 #: eq. 2's weight, the paper's alpha_d = 35, read as [classes per metre]: the network outputs
 #: class indices, so a foothold one metre away costs 35 classes. On the 0-255 label scale the
@@ -159,7 +159,7 @@ def _check_elevation(elevation: np.ndarray, foot: FootShape, resolution: float) 
 def _windows(values: np.ndarray, foot: FootShape, resolution: float) -> np.ndarray:
     """Footprint windows of every cell, edge-padded: ``(sx, sy, nx, ny)`` view."""
     pad = foot.footprint_window(resolution)
-    padded = np.pad(values, pad, mode="edge")
+    padded = edge_pad(values, pad)
     return sliding_window_view(padded, foot.footprint_cells(resolution))
 
 

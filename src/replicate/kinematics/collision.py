@@ -32,7 +32,7 @@ from replicate.kinematics.model import (
     collision_model,
     leg_kinematics,
 )
-from replicate.maps import position_cells
+from replicate.maps import edge_pad, position_cells
 
 #: Largest spacing of collision points along a link [m].
 POINT_SPACING = 0.02
@@ -80,7 +80,7 @@ def max_filters(heights: np.ndarray, radii: np.ndarray) -> list[np.ndarray]:
     out, current, done = [], heights, 0
     for r in radii:
         for _ in range(int(r) - done):
-            padded = np.pad(current, 1, mode="edge")
+            padded = edge_pad(current, 1)
             rows = np.maximum(np.maximum(padded[:-2], padded[1:-1]), padded[2:])
             current = np.maximum(np.maximum(rows[:, :-2], rows[:, 1:-1]), rows[:, 2:])
         done = int(r)
