@@ -1,11 +1,15 @@
 """Today's implementations before issue #17 (the latency work), kept for the benchmarks as the
 reference measured in the same run: J_K with a separate forward kinematics for each collision
-check and the self-collision broad phase per collision object. Not used by the package; the
+check, the self-collision broad phase per collision object, ``np.pad`` and NumPy's 2-D
+``nonzero``. Not used by the package; the
 tests compare the package with results recorded from this code
 (``tests/expectations/planners.npz``).
 """
 
 from __future__ import annotations
+
+import contextlib
+import functools
 
 import numpy as np
 
@@ -102,10 +106,31 @@ def kinematic_terms_reference(
 
 
 
+@contextlib.contextmanager
+def todays_helpers():
+    """Today's helpers in the package's kernels for the duration: ``np.pad`` for the edge
+    padding (terrain fit, max filters) and NumPy's 2-D ``nonzero`` (collision checks)."""
+    import replicate.cost
+    import replicate.kinematics.collision as collision
+
+    saved = replicate.cost.edge_pad, collision.edge_pad, collision._nonzero
+    pad = functools.partial(np.pad, mode="edge")
+    replicate.cost.edge_pad, collision.edge_pad, collision._nonzero = pad, pad, np.nonzero
+    try:
+        yield
+    finally:
+        replicate.cost.edge_pad, collision.edge_pad, collision._nonzero = saved
+
+
 class ReferenceOracle(OraclePlanner):
-    """:class:`~replicate.planner.OraclePlanner` on :func:`kinematic_terms_reference`."""
+    """:class:`~replicate.planner.OraclePlanner` on :func:`kinematic_terms_reference` and
+    :func:`todays_helpers`: today's oracle."""
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
+        with todays_helpers():
+            return self._cost_map(elevation, foot)
+
+    def _cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
         spec = self.spec
         j_k = kinematic_terms_reference(elevation, "LF", self.resolution).cost(spec.margin_scale)
         fit = fit_terrain(elevation, FLAT, self.resolution)

@@ -5,9 +5,10 @@ Medians of whole ``plan`` / ``plan_many`` calls (inputs' checks, mirroring, netw
 cost, smoothing, distance term, argmin) on example patches, with today's implementation measured
 in the same run as the reference:
 
-- CNN planner, side by side: the eager network (the reference; today's planner before the frozen
-  graph), the frozen TorchScript graph (``optimise_for_inference``, the package's default) with
-  two and with one intra-op thread, the frozen graph in channels_last, oneDNN fusion
+- CNN planner, side by side: the eager network (the reference for the outputs) with one and two
+  intra-op threads, the frozen TorchScript graph (``optimise_for_inference``) with PyTorch's two
+  threads (today's planner, the reference for the speed) and with one (the package's default now,
+  ``CnnPlanner(threads=1)``), the frozen graph in channels_last, oneDNN fusion
   (``torch.jit.optimize_for_inference``), ONNX Runtime (``replicate.export.OnnxPlanner``, the
   optional extra ``onnx``) with one and two threads, and ONNX Runtime on an int8 graph (static
   quantisation, QDQ, calibrated on 32 patches). Each with its largest probability gap to eager.
@@ -160,40 +161,44 @@ def main() -> None:
     print(f"CPU: {cpu}; network: {source}; BLAS 1 thread; example patches, hips 0.44-0.56 m")
 
     eager_net = cnn.eager
-    kw = {"height_range": cnn.height_range}
-    levers: dict[str, tuple[object, int]] = {
-        "cnn eager (reference)": (CnnPlanner(eager_net, cnn.table, **kw), 2),
-        "cnn frozen TorchScript, 2 threads": (CnnPlanner(_frozen(eager_net), cnn.table, **kw), 2),
-        "cnn frozen TorchScript, 1 thread": (CnnPlanner(_frozen(eager_net), cnn.table, **kw), 1),
-        "cnn frozen + channels_last, 2 thr": (
-            CnnPlanner(_frozen(eager_net, channels_last=True), cnn.table, **kw),
-            2,
+    kw = {"height_range": cnn.height_range, "smoothing": cnn.smoothing}
+    torch.set_num_threads(2)  # PyTorch's global setting; a planner's ``threads`` overrides it
+    levers: dict[str, CnnPlanner] = {
+        "cnn eager (reference), 1 thread": CnnPlanner(eager_net, cnn.table, threads=1, **kw),
+        "cnn eager, 2 threads": CnnPlanner(eager_net, cnn.table, threads=2, **kw),
+        "cnn frozen TorchScript, 2 thr (today)": CnnPlanner(
+            _frozen(eager_net), cnn.table, threads=None, **kw
         ),
-        "cnn frozen + oneDNN fusion, 2 thr": (
-            CnnPlanner(_frozen(eager_net, onednn=True), cnn.table, **kw),
-            2,
+        "cnn frozen TorchScript, 1 thread": CnnPlanner(
+            _frozen(eager_net), cnn.table, threads=1, **kw
+        ),
+        "cnn frozen + channels_last, 1 thr": CnnPlanner(
+            _frozen(eager_net, channels_last=True), cnn.table, threads=1, **kw
+        ),
+        "cnn frozen + oneDNN fusion, 1 thr": CnnPlanner(
+            _frozen(eager_net, onednn=True), cnn.table, threads=1, **kw
         ),
     }
     tmp = Path(tempfile.mkdtemp())
     try:
         from replicate.export import OnnxPlanner, export_onnx
 
-        path = export_onnx(CnnPlanner(eager_net, cnn.table, eager=eager_net, **kw), tmp / "b.onnx")
+        exported = CnnPlanner(eager_net, cnn.table, eager=eager_net, **kw)
+        path = export_onnx(exported, tmp / "b.onnx")
         for threads in (1, 2):
-            levers[f"cnn ONNX Runtime, {threads} thread(s)"] = (OnnxPlanner(path, threads), 2)
+            levers[f"cnn ONNX Runtime, {threads} thread(s)"] = OnnxPlanner(path, threads)
         calibration = np.stack([example_patch(rng, hip_height=0.5) for _ in range(32)])
         int8 = _int8(path, calibration, tmp / "b.int8.onnx")
-        levers["cnn ONNX Runtime int8, 1 thread"] = (OnnxPlanner(int8, 1), 2)
+        levers["cnn ONNX Runtime int8, 1 thread"] = OnnxPlanner(int8, 1)
     except ImportError as err:
         print(f"(ONNX levers left out: {err})")
 
     x = np.stack(patches)[:, None].astype(np.float32)
     f = np.array([[SOFT.cp, SOFT.cr]] * 4, dtype=np.float32)
-    reference_p = levers["cnn eager (reference)"][0].probabilities(x, f)
+    reference_p = levers["cnn eager (reference), 1 thread"].probabilities(x, f)
     results: dict[str, tuple[float, float]] = {}
     print(f"{'planner':>36}  {'1 map [ms]':>10}  {'4 maps [ms]':>11}  max |p - p_eager|")
-    for name, (planner, threads) in levers.items():
-        torch.set_num_threads(threads)
+    for name, planner in levers.items():
         gap = float(np.abs(planner.probabilities(x, f) - reference_p).max())
         for _ in range(3):
             planner.plan(patch, nominal, SOFT)
@@ -204,7 +209,6 @@ def main() -> None:
         )
         results[name] = (one, four)
         print(f"{name:>36}  {one * 1e3:10.2f}  {four * 1e3:11.2f}  {gap:.1e}")
-    torch.set_num_threads(2)
 
     others = {
         "oracle, today's J_K (reference)": reference_oracle,
@@ -231,10 +235,10 @@ def main() -> None:
     speedup = results["oracle, today's J_K (reference)"][0] / results["oracle"][0]
     print(f"{'':>36}  oracle speed-up: {speedup:.2f}x")
 
-    default = results["cnn frozen TorchScript, 2 threads"][0] * 1e3
+    default = results["cnn frozen TorchScript, 1 thread"][0] * 1e3
     fastest = min((v[0], k) for k, v in results.items() if k.startswith("cnn"))
     for name, value in (
-        ("cnn (package default: frozen TorchScript)", default),
+        ("cnn (package default: frozen TorchScript, 1 thread)", default),
         (f"cnn (fastest: {fastest[1]})", fastest[0] * 1e3),
         ("oracle", results["oracle"][0] * 1e3),
         ("baseline", results["baseline"][0] * 1e3),

@@ -41,10 +41,16 @@ def _planner() -> CnnPlanner:
 
 
 def test_metadata_round_trips_through_the_protobuf_fields():
-    blob = _metadata_bytes({"format": '"replicate.FootholdNet.onnx/1"', "x": '{"a": [1, 2]}'})
-    # A ModelProto with only an ir_version (field 1, varint) and the appended fields.
+    entries = {"format": '"replicate.FootholdNet.onnx/1"', "class_table": '{"a": [1, 2]}'}
+    blob = _metadata_bytes(entries | {"other_tool": "not json"})
+    # A ModelProto with only an ir_version (field 1, varint) and the appended fields; our keys
+    # are JSON, another tool's are kept as they are.
     path = _tmp_file(b"\x08\x08" + blob)
-    assert read_metadata(path) == {"format": "replicate.FootholdNet.onnx/1", "x": {"a": [1, 2]}}
+    assert read_metadata(path) == {
+        "format": "replicate.FootholdNet.onnx/1",
+        "class_table": {"a": [1, 2]},
+        "other_tool": "not json",
+    }
     with pytest.raises(ValueError, match="not a"):
         read_metadata(_tmp_file(b"\x08\x08"))
 

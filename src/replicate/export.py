@@ -244,8 +244,10 @@ class OnnxPlanner(CnnPlanner):
             _NoModel(),
             ClassTable.from_dict(meta["class_table"]),
             patch_cells=meta["patch_cells"],
+            threads=None,  # PyTorch does not run here
             **selection,
         )
+        self.threads = int(threads)
 
     def probabilities(self, elevations: np.ndarray, feet: np.ndarray) -> np.ndarray:
         return self.session.run(["probabilities"], {"elevation": elevations, "foot": feet})[0]

@@ -215,6 +215,11 @@ class CnnPlanner(_Planner):
     constructor's default) checks nothing. :meth:`from_checkpoint` takes the range the
     checkpoint records (``"height_range"``, over its training inputs), else the physical
     :func:`reachable_height_range`.
+
+    ``threads``: PyTorch's intra-op threads while the network runs (set for the call, then
+    restored). One by default: at batch 1 a second thread gains little on an idle 2-core CPU and
+    costs up to 100x when another process holds the other core (environment.md, "Planning
+    latency"); ``None`` leaves PyTorch's own setting.
     """
 
     def __init__(
@@ -227,6 +232,7 @@ class CnnPlanner(_Planner):
         eager: torch.nn.Module | None = None,
         smoothing: int = SMOOTHING,
         height_range: tuple[float, float] | None = None,
+        threads: int | None = 1,
     ) -> None:
         if not isinstance(table, ClassTable):
             raise TypeError(f"table must be a ClassTable, got {type(table).__name__}")
@@ -244,6 +250,9 @@ class CnnPlanner(_Planner):
         self.eager = eager  # the eager network behind an optimised ``model``, when known
         self.table = table
         self.patch_cells = patch_cells
+        if threads is not None and (not isinstance(threads, int) or threads < 1):
+            raise ValueError(f"threads must be a positive int or None, got {threads!r}")
+        self.threads = threads
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, optimise: bool = True, **selection) -> CnnPlanner:
@@ -309,8 +318,15 @@ class CnnPlanner(_Planner):
         """Class probabilities ``(N, C, H, W)`` of the network's inputs: elevations
         ``(N, 1, H, W)`` float32 without NaN (missing cells filled), feet ``(N, 2)`` float32."""
         x, f = torch.from_numpy(elevations), torch.from_numpy(feet)
-        with torch.inference_mode():
-            return torch.softmax(self.model(x, f), dim=1).numpy()
+        previous = torch.get_num_threads()
+        if self.threads is not None and self.threads != previous:
+            torch.set_num_threads(self.threads)
+        try:
+            with torch.inference_mode():
+                return torch.softmax(self.model(x, f), dim=1).numpy()
+        finally:
+            if torch.get_num_threads() != previous:
+                torch.set_num_threads(previous)
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
         return self.cost_maps(elevation[None], [foot])[0]

@@ -74,6 +74,12 @@ def _axis_points(placement, geometry) -> tuple[np.ndarray, float] | None:
     return centre + s[:, None] * axis, radius
 
 
+def _nonzero(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero`` of a 2-D mask, the same indices in the same (row-major) order, by a flat
+    search: 3-6x faster than NumPy's 2-D ``nonzero`` on the (cells, points) masks here."""
+    return np.divmod(np.flatnonzero(mask), mask.shape[1])
+
+
 def max_filters(heights: np.ndarray, radii: np.ndarray) -> list[np.ndarray]:
     """Max filters of ``heights`` over (2 r + 1)^2 windows for each ``r`` in ascending ``radii``
     (cells), edges repeated: one 3 x 3 step per extra cell, each two shifted maxima per axis."""
@@ -153,7 +159,7 @@ def leg_terrain_collision(
         radius = points.radius[lo:hi]
         # Heights first: only points lower than the highest terrain plus their radius can hit.
         z = rotation[:, 2, :] @ local.T + translation[:, 2:3] - kin.hip[2]  # (N, m)
-        n_idx, k_idx = np.nonzero(z - radius < highest)
+        n_idx, k_idx = _nonzero(z - radius < highest)
         if not len(n_idx):
             continue
         xy = np.einsum("pab,pb->pa", rotation[n_idx, :2, :], local[k_idx]) + translation[n_idx, :2]
@@ -305,7 +311,7 @@ def self_collision(
         if not close.any():
             continue
         for g, index in enumerate(groups):
-            rows, m = np.nonzero(close[:, g])
+            rows, m = _nonzero(close[:, g])
             if not len(rows):
                 continue
             world = (
