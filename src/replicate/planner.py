@@ -138,6 +138,25 @@ class _Planner:
         )
         return self._choice(elevation, mirror_map(cost, leg), mirror_map(total, leg), nominal)
 
+    def plan_many(
+        self,
+        elevations: Sequence[np.ndarray],
+        nominals: Sequence[tuple[int, int]],
+        foot: FootShape,
+        legs: Sequence[str],
+    ) -> list[FootholdChoice]:
+        """:meth:`plan` of several maps in one call (e.g. the four legs of a gait cycle, each on
+        its own hip-centred map); the same choices as one :meth:`plan` per map. The CNN planner
+        runs its network once on the batch."""
+        if not len(elevations) == len(nominals) == len(legs):
+            raise ValueError(
+                f"{len(elevations)} maps, {len(nominals)} nominals and {len(legs)} legs"
+            )
+        return [
+            self.plan(e, n, foot, leg)
+            for e, n, leg in zip(elevations, nominals, legs, strict=True)
+        ]
+
     def _choice(
         self, elevation: np.ndarray, cost: np.ndarray, total: np.ndarray, nominal: tuple[int, int]
     ) -> FootholdChoice:
@@ -196,6 +215,11 @@ class CnnPlanner(_Planner):
     constructor's default) checks nothing. :meth:`from_checkpoint` takes the range the
     checkpoint records (``"height_range"``, over its training inputs), else the physical
     :func:`reachable_height_range`.
+
+    ``threads``: PyTorch's intra-op threads while the network runs (set for the call, then
+    restored). One by default: at batch 1 a second thread gains little on an idle 2-core CPU and
+    costs up to 100x when another process holds the other core (environment.md, "Planning
+    latency"); ``None`` leaves PyTorch's own setting.
     """
 
     def __init__(
@@ -208,6 +232,7 @@ class CnnPlanner(_Planner):
         eager: torch.nn.Module | None = None,
         smoothing: int = SMOOTHING,
         height_range: tuple[float, float] | None = None,
+        threads: int | None = 1,
     ) -> None:
         if not isinstance(table, ClassTable):
             raise TypeError(f"table must be a ClassTable, got {type(table).__name__}")
@@ -225,6 +250,9 @@ class CnnPlanner(_Planner):
         self.eager = eager  # the eager network behind an optimised ``model``, when known
         self.table = table
         self.patch_cells = patch_cells
+        if threads is not None and (not isinstance(threads, int) or threads < 1):
+            raise ValueError(f"threads must be a positive int or None, got {threads!r}")
+        self.threads = threads
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, optimise: bool = True, **selection) -> CnnPlanner:
@@ -281,15 +309,60 @@ class CnnPlanner(_Planner):
             outside = np.zeros_like(missing)
             median = np.nanmedian(maps, axis=(1, 2), keepdims=True)
         filled = np.where(missing, median, maps)
-        filled = np.nan_to_num(filled, nan=0.0)
-        x = torch.from_numpy(np.ascontiguousarray(filled, dtype=np.float32))[:, None]
-        f = torch.tensor([[foot.cp, foot.cr] for foot in feet], dtype=torch.float32)
-        with torch.inference_mode():
-            p = torch.softmax(self.model(x, f), dim=1).numpy()
+        filled = np.ascontiguousarray(np.nan_to_num(filled, nan=0.0), dtype=np.float32)[:, None]
+        f = np.array([[foot.cp, foot.cr] for foot in feet], dtype=np.float32).reshape(-1, 2)
+        p = self.probabilities(filled, f)
         return np.where(missing | outside, np.inf, expected_levels(p, self.table))
+
+    def probabilities(self, elevations: np.ndarray, feet: np.ndarray) -> np.ndarray:
+        """Class probabilities ``(N, C, H, W)`` of the network's inputs: elevations
+        ``(N, 1, H, W)`` float32 without NaN (missing cells filled), feet ``(N, 2)`` float32."""
+        x, f = torch.from_numpy(elevations), torch.from_numpy(feet)
+        previous = torch.get_num_threads()
+        if self.threads is not None and self.threads != previous:
+            torch.set_num_threads(self.threads)
+        try:
+            with torch.inference_mode():
+                return torch.softmax(self.model(x, f), dim=1).numpy()
+        finally:
+            if torch.get_num_threads() != previous:
+                torch.set_num_threads(previous)
 
     def cost_map(self, elevation: np.ndarray, foot: FootShape) -> np.ndarray:
         return self.cost_maps(elevation[None], [foot])[0]
+
+    def plan_many(
+        self,
+        elevations: Sequence[np.ndarray],
+        nominals: Sequence[tuple[int, int]],
+        foot: FootShape,
+        legs: Sequence[str],
+    ) -> list[FootholdChoice]:
+        if not len(elevations) == len(nominals) == len(legs):
+            raise ValueError(
+                f"{len(elevations)} maps, {len(nominals)} nominals and {len(legs)} legs"
+            )
+        if not len(elevations):
+            return []
+        elevations = [check_elevation(e) for e in elevations]
+        nominals = [check_nominal(e.shape, n) for e, n in zip(elevations, nominals, strict=True)]
+        for leg in legs:
+            check_leg(leg)
+        mirrored = np.stack([mirror_map(e, leg) for e, leg in zip(elevations, legs, strict=True)])
+        costs = self.cost_maps(mirrored, [foot] * len(mirrored))
+        choices = []
+        for elevation, nominal, leg, cost in zip(elevations, nominals, legs, costs, strict=True):
+            total = foothold_total(
+                cost,
+                mirror_index(nominal, elevation.shape, leg),
+                self.alpha_d_levels,
+                self.resolution,
+                self.smoothing,
+            )
+            choices.append(
+                self._choice(elevation, mirror_map(cost, leg), mirror_map(total, leg), nominal)
+            )
+        return choices
 
 
 @dataclass(frozen=True)
