@@ -18,6 +18,7 @@ paper in ``docs/deviations.md``:
 - :mod:`replicate.train`: training (eq. 11, Table II), single process or torchrun.
 - :mod:`replicate.evaluate`: class metrics, per-foot RMSE (eq. 13), regret, offline planners.
 - :mod:`replicate.planner`: the CNN, oracle and baseline planners behind one interface.
+- :mod:`replicate.export`: ``best.onnx`` (the network with its class table) and its planner.
 - :mod:`replicate.plots`: figures: shared helpers and colours, foot, dataset, network, platform.
 - :mod:`replicate.sim`: PyBullet: world, feet, robot, mapping, gait, metrics, walk, experiment.
 - :mod:`replicate.paper`: the paper's published numbers, each cited.
@@ -25,7 +26,8 @@ paper in ``docs/deviations.md``:
 - :mod:`replicate.profiles`: every size of every run, one frozen dataclass per profile.
 - :mod:`replicate.paths`: where things live (project root, data, figures, runs, reference).
 - :mod:`replicate.storage`: atomic writes, JSON, run metadata.
-- :mod:`replicate.environ`: process-environment helpers.
+- :mod:`replicate.environ`: process-environment helpers (one thread, exit with the parent).
+- :mod:`replicate.progress`: progress bars for notebooks, terminals and CI logs.
 - :mod:`replicate.pipeline`: runs the notebooks in order with papermill.
 """
 
