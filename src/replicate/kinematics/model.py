@@ -208,6 +208,11 @@ class LegKinematics:
         return self._chain.translations[0].copy()
 
     @property
+    def axis_signs(self) -> np.ndarray:
+        """``(3,)`` +-1: whether HAA, HFE, KFE turn about +x, +y, +y or the opposite axis."""
+        return self._signs.copy()
+
+    @property
     def link_offsets(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The leg's link vectors at zero joint angles in the base frame, each ``(3,)`` [m]:
         HAA -> HFE, HFE -> KFE and KFE -> FOOT (what the closed-form IK is built from)."""

@@ -76,13 +76,8 @@ def _sample_reachable(kin: LegKinematics, voxel: float) -> np.ndarray:
     lower, upper = kin.lower_limits, kin.upper_limits
     # Lever arms bound how far a joint step moves the foot: HAA <= |hip -> foot|,
     # HFE <= |HFE -> foot|, KFE <= |KFE -> foot|.
-    lever = np.array(
-        [
-            np.linalg.norm(kin._a) + np.linalg.norm(kin._b) + np.linalg.norm(kin._c),
-            np.linalg.norm(kin._b) + np.linalg.norm(kin._c),
-            np.linalg.norm(kin._c),
-        ]
-    )
+    haa_hfe, hfe_kfe, kfe_foot = (np.linalg.norm(v) for v in kin.link_offsets)
+    lever = np.array([haa_hfe + hfe_kfe + kfe_foot, hfe_kfe + kfe_foot, kfe_foot])
     steps = 0.7 * voxel / lever
     counts = np.ceil((upper - lower) / steps).astype(int) + 1
     q2, q3 = np.meshgrid(
@@ -93,7 +88,7 @@ def _sample_reachable(kin: LegKinematics, voxel: float) -> np.ndarray:
     planar = np.stack([np.zeros(q2.size), q2.ravel(), q3.ravel()], axis=1)
     # HAA is a roll about the hip's x axis: rotate the zero-HAA positions instead of redoing FK.
     p0 = kin.forward(planar) - kin.hip  # (K, 3)
-    s1 = kin._signs[0]
+    s1 = kin.axis_signs[0]
     q1 = np.linspace(lower[0], upper[0], counts[0])
     c, s = np.cos(s1 * q1)[:, None], np.sin(s1 * q1)[:, None]
     x = np.broadcast_to(p0[:, 0], (len(q1), len(p0)))

@@ -79,7 +79,7 @@ def plot_rmse_heatmap(
         )
         ax2.set_xlabel("$C_r$ [1/m]")
         ax2.set_ylabel("$C_p$ [1/m]")
-        ax2.set_title("finer sweep (analytic labels, fewer patches)")
+        ax2.set_title("finer sweep (analytic labels, the same patches)")
         for x in np.arange(-limit, limit + 1e-9, 1.2):
             ax2.axvline(x, color="w", lw=0.3, alpha=0.5)
             ax2.axhline(x, color="w", lw=0.3, alpha=0.5)
