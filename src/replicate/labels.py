@@ -120,12 +120,12 @@ def scale(cost: np.ndarray, cost_range: tuple[float, float]) -> np.ndarray:
 
 
 def quantise(cost: np.ndarray, cost_range: tuple[float, float]) -> np.ndarray:
-    """Levels 0..254 linear over ``cost_range`` (clipped), 255 where ``cost`` is inf or NaN."""
-    lo, hi = cost_range
-    finite = np.isfinite(cost)
-    scaled = np.clip((np.where(finite, cost, lo) - lo) / (hi - lo), 0.0, 1.0)
-    levels = np.rint(scaled * MAX_LEVEL).astype(np.uint8)
-    levels[~finite] = INFEASIBLE
+    """Levels 0..254 linear over ``cost_range`` (clipped), 255 where ``cost`` is inf or NaN:
+    :func:`scale` rounded."""
+    scaled = scale(cost, cost_range)
+    finite = np.isfinite(scaled)
+    levels = np.full(scaled.shape, INFEASIBLE, dtype=np.uint8)
+    levels[finite] = np.rint(scaled[finite])
     return levels
 
 

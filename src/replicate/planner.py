@@ -102,6 +102,11 @@ def check_height_range(height_range) -> tuple[float, float] | None:
     return lo, hi
 
 
+def _check_many(elevations: Sequence, nominals: Sequence, legs: Sequence) -> None:
+    if not len(elevations) == len(nominals) == len(legs):
+        raise ValueError(f"{len(elevations)} maps, {len(nominals)} nominals and {len(legs)} legs")
+
+
 class _Planner:
     """Shared plan(): mirror to LF, cost map, eq. 1's objective (:func:`~replicate.cost.
     foothold_total`: smoothing and distance term), argmin, mirror back."""
@@ -131,10 +136,19 @@ class _Planner:
         elevation = check_elevation(elevation)
         check_leg(leg)
         nominal = check_nominal(elevation.shape, nominal)
-        ref_nominal = mirror_index(nominal, elevation.shape, leg)
         cost = self.cost_map(mirror_map(elevation, leg), foot)
+        return self._select(elevation, nominal, leg, cost)
+
+    def _select(
+        self, elevation: np.ndarray, nominal: tuple[int, int], leg: str, cost: np.ndarray
+    ) -> FootholdChoice:
+        """Eq. 1's choice on ``cost`` (the LF frame's map of ``leg``'s checked ``elevation``)."""
         total = foothold_total(
-            cost, ref_nominal, self.alpha_d_levels, self.resolution, self.smoothing
+            cost,
+            mirror_index(nominal, elevation.shape, leg),
+            self.alpha_d_levels,
+            self.resolution,
+            self.smoothing,
         )
         return self._choice(elevation, mirror_map(cost, leg), mirror_map(total, leg), nominal)
 
@@ -148,10 +162,7 @@ class _Planner:
         """:meth:`plan` of several maps in one call (e.g. the four legs of a gait cycle, each on
         its own hip-centred map); the same choices as one :meth:`plan` per map. The CNN planner
         runs its network once on the batch."""
-        if not len(elevations) == len(nominals) == len(legs):
-            raise ValueError(
-                f"{len(elevations)} maps, {len(nominals)} nominals and {len(legs)} legs"
-            )
+        _check_many(elevations, nominals, legs)
         return [
             self.plan(e, n, foot, leg)
             for e, n, leg in zip(elevations, nominals, legs, strict=True)
@@ -338,10 +349,7 @@ class CnnPlanner(_Planner):
         foot: FootShape,
         legs: Sequence[str],
     ) -> list[FootholdChoice]:
-        if not len(elevations) == len(nominals) == len(legs):
-            raise ValueError(
-                f"{len(elevations)} maps, {len(nominals)} nominals and {len(legs)} legs"
-            )
+        _check_many(elevations, nominals, legs)
         if not len(elevations):
             return []
         elevations = [check_elevation(e) for e in elevations]
@@ -350,19 +358,10 @@ class CnnPlanner(_Planner):
             check_leg(leg)
         mirrored = np.stack([mirror_map(e, leg) for e, leg in zip(elevations, legs, strict=True)])
         costs = self.cost_maps(mirrored, [foot] * len(mirrored))
-        choices = []
-        for elevation, nominal, leg, cost in zip(elevations, nominals, legs, costs, strict=True):
-            total = foothold_total(
-                cost,
-                mirror_index(nominal, elevation.shape, leg),
-                self.alpha_d_levels,
-                self.resolution,
-                self.smoothing,
-            )
-            choices.append(
-                self._choice(elevation, mirror_map(cost, leg), mirror_map(total, leg), nominal)
-            )
-        return choices
+        return [
+            self._select(elevation, nominal, leg, cost)
+            for elevation, nominal, leg, cost in zip(elevations, nominals, legs, costs, strict=True)
+        ]
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LEVELS, MAX_LEVEL
+from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LEVELS, MAX_LEVEL, infeasible_share
 from replicate.storage import atomic_write_json
 
 CLASSES_FILE = "classes.json"  # the class table and weights, beside the dataset's metadata
@@ -217,9 +217,7 @@ class Rebalancing:
             "mean_bin_width": float(self.table.widths.mean()),
             "raw_sei_feasible": sei(feasible_levels),
             "sei_feasible": sei(self.class_counts[:-1]),
-            "infeasible_fraction": float(
-                self.level_counts[INFEASIBLE] / max(self.level_counts.sum(), 1)
-            ),
+            "infeasible_fraction": infeasible_share(self.level_counts),
             "class_lower": self.table.lower.tolist(),
             "class_upper": self.table.upper.tolist(),
             "weights": self.weights.tolist(),

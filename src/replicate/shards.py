@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from replicate.labels import INFEASIBLE, LEVELS, LabelSpec
+from replicate.labels import LEVELS, LabelSpec, infeasible_share
 from replicate.storage import read_json
 
 ARRAYS = ("inputs", "feet", "labels", "patch_id", "split")
@@ -250,8 +250,7 @@ class ShardArrays:
     def infeasible_fraction(
         self, split: str | None = None, foot: tuple[float, float] | None = None
     ) -> float:
-        counts = self.label_histogram(split, foot)
-        return float(counts[INFEASIBLE] / max(counts.sum(), 1))
+        return infeasible_share(self.label_histogram(split, foot))
 
     def patches(
         self, split: str, count: int, feet: dict[str, tuple[float, float]]

@@ -125,8 +125,13 @@ def native_bf16() -> bool:
     return " avx512_bf16" in flags or " amx_bf16" in flags
 
 
+def uses_bf16(config: TrainConfig, device: torch.device) -> bool:
+    """Whether training autocasts to bf16: asked for, on the CPU, and the CPU has native bf16."""
+    return config.train_bf16 and device.type == "cpu" and native_bf16()
+
+
 def _autocast(config: TrainConfig, device: torch.device):
-    if config.train_bf16 and device.type == "cpu" and native_bf16():
+    if uses_bf16(config, device):
         return torch.autocast("cpu", dtype=torch.bfloat16)
     return contextlib.nullcontext()
 
@@ -360,7 +365,7 @@ def _grouped(net: torch.nn.Module):
     """``forward_grouped`` of a model or of the model inside DistributedDataParallel (which
     only synchronises gradients through its own ``forward``)."""
     if isinstance(net, torch.nn.parallel.DistributedDataParallel):
-        return lambda x, f: net(x, f, grouped=True)
+        return net  # wraps a _GroupedForward
     return net.forward_grouped
 
 
@@ -465,7 +470,7 @@ def train(
         "class_weights": class_weights.tolist(),
         "label_spec": data.label_spec.as_dict(),
         "height_range": list(height_range),  # [m] hip-relative heights of the training inputs
-        "bf16": bool(config.train_bf16 and device.type == "cpu" and native_bf16()),
+        "bf16": uses_bf16(config, device),
         "versions": package_versions(),
         **identity,
     }
@@ -580,14 +585,14 @@ def _written(path: Path) -> Path:
 
 
 class _GroupedForward(torch.nn.Module):
-    """Wraps the network so that DistributedDataParallel's ``forward`` can run the grouped one."""
+    """The network's grouped forward as a module's ``forward``, for DistributedDataParallel."""
 
     def __init__(self, model: FootholdNet) -> None:
         super().__init__()
         self.model = model
 
-    def forward(self, x: torch.Tensor, f: torch.Tensor, grouped: bool = False) -> torch.Tensor:
-        return self.model.forward_grouped(x, f) if grouped else self.model(x, f)
+    def forward(self, x: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
+        return self.model.forward_grouped(x, f)
 
 
 def _distributed(device) -> tuple[int, int, bool]:
