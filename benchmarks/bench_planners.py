@@ -53,6 +53,8 @@ from replicate.terrain import example_patch
 #: CNN: the paper's onboard latency (Sec. VII-C); oracle and baseline: our own targets.
 TARGETS_MS = {"cnn": LATENCY_MS["cnn_per_map"], "oracle": 2.0, "baseline": 2.0}
 LEGS = ("LF", "RF", "LH", "RH")
+#: A CNN variant counts as the same planner when its probabilities stay this close to eager's.
+OUTPUT_TOLERANCE = 1e-5
 
 
 def per_candidate_scores(elevation: np.ndarray, cells: np.ndarray, res: float = 0.02) -> np.ndarray:
@@ -199,6 +201,7 @@ def main() -> None:
     f = np.array([[SOFT.cp, SOFT.cr]] * 4, dtype=np.float32)
     reference_p = levers["cnn eager (reference), 1 thread"].probabilities(x, f)
     results: dict[str, tuple[float, float]] = {}
+    gaps: dict[str, float] = {}
     print(f"{'planner':>36}  {'1 map [ms]':>10}  {'4 maps [ms]':>11}  max |p - p_eager|")
     for name, planner in levers.items():
         gap = float(np.abs(planner.probabilities(x, f) - reference_p).max())
@@ -209,7 +212,7 @@ def main() -> None:
         four = median_seconds(
             lambda p=planner: p.plan_many(patches, nominals, SOFT, LEGS), args.repeats
         )
-        results[name] = (one, four)
+        results[name], gaps[name] = (one, four), gap
         print(f"{name:>36}  {one * 1e3:10.2f}  {four * 1e3:11.2f}  {gap:.1e}")
 
     others = {
@@ -239,7 +242,8 @@ def main() -> None:
     print(f"{'':>36}  oracle speed-up vs today's: {ratios[0]:.2f}x (1 map), {ratios[1]:.2f}x (4)")
 
     default = results["cnn frozen TorchScript, 1 thread"][0] * 1e3
-    fastest = min((v[0], k) for k, v in results.items() if k.startswith("cnn"))
+    # the fastest whose outputs stay within OUTPUT_TOLERANCE of eager (the int8 graph does not)
+    fastest = min((results[k][0], k) for k, gap in gaps.items() if gap <= OUTPUT_TOLERANCE)
     for name, value in (
         ("cnn (package default: frozen TorchScript, 1 thread)", default),
         (f"cnn (fastest: {fastest[1]})", fastest[0] * 1e3),

@@ -171,7 +171,11 @@ def leg_terrain_collision(
     Heights first: only configurations whose joint origin lies less than its points' reach above
     the highest terrain (plus their radius) are looked at for that joint, and of those only the
     points lower than the highest terrain plus their radius; then the cells under those, one
-    lookup in the stack of max-filtered terrains (one per distinct radius in cells).
+    lookup in the stack of max-filtered terrains (one per distinct radius in cells). The joints
+    are taken from the shank up, and a configuration already in collision is not looked at again
+    (the answer is their union, so the order only saves work). When most points of a joint are
+    low enough to matter (a wall or a step above the hip's reach), every point of the remaining
+    configurations is looked up at once, which is cheaper than gathering the few that are not.
     """
     points = leg_collision_points(kin.leg)
     filter_cells, filter_index, depth = _terrain_tables(kin.leg, float(resolution))
@@ -181,27 +185,66 @@ def leg_terrain_collision(
     highest = float(stack.max())
     hit = np.zeros(len(q), dtype=bool)
     frames = kin.joint_frames(q) if frames is None else frames
-    for joint, ((rotation, translation), (lo, hi)) in enumerate(
-        zip(frames, points.slices, strict=True)
-    ):
+    slices = points.slices
+    for joint in (2, 1, 0):
+        (rotation, translation), (lo, hi) = frames[joint], slices[joint]
+        if lo == hi:
+            continue
         # 1e-9 m: far above the rounding of z below, so that a row is never pruned by it
-        rows = np.flatnonzero(translation[:, 2] - kin.hip[2] - depth[joint] - 1e-9 < highest)
-        if lo == hi or not len(rows):
+        reach = translation[:, 2] - kin.hip[2] - depth[joint] - 1e-9 < highest
+        rows = np.flatnonzero(reach & ~hit)
+        if not len(rows):
             continue
         local = points.local[lo:hi]  # (m, 3)
         radius = points.radius[lo:hi]
         if len(rows) < len(rotation):
             rotation, translation = rotation[rows], translation[rows]
         z = rotation[:, 2, :] @ local.T + translation[:, 2:3] - kin.hip[2]  # (n, m)
-        n_idx, k_idx = _nonzero(z - radius < highest)
+        clearance = z - radius
+        low = clearance < highest
+        if 3 * np.count_nonzero(low) > low.size:
+            # base-frame x, y of every point (n, m), the same products as the z above
+            x = rotation[:, 0, :] @ local.T + translation[:, 0:1]
+            y = rotation[:, 1, :] @ local.T + translation[:, 1:2]
+            cells = _stack_index(x, y, filter_index[lo:hi], (sx, sy), resolution, kin.hip)
+            hit[rows] = np.any(clearance < stack[cells], axis=1)
+            continue
+        n_idx, k_idx = _nonzero(low)
         if not len(n_idx):
             continue
         xy = np.einsum("pab,pb->pa", rotation[n_idx, :2, :], local[k_idx]) + translation[n_idx, :2]
-        i, j = position_cells(xy[:, 0], xy[:, 1], (sx, sy), resolution, tuple(kin.hip[:2]))
-        terrain = stack[(filter_index[lo + k_idx] * sx + i) * sy + j]
-        below = z[n_idx, k_idx] - radius[k_idx] < terrain
+        cells = _stack_index(
+            xy[:, 0], xy[:, 1], filter_index[lo + k_idx], (sx, sy), resolution, kin.hip
+        )
+        below = clearance[n_idx, k_idx] < stack[cells]
         hit[rows[n_idx[below]]] = True
     return hit
+
+
+def _stack_index(
+    x: np.ndarray,
+    y: np.ndarray,
+    filters: np.ndarray,
+    shape: tuple[int, int],
+    resolution: float,
+    hip: np.ndarray,
+) -> np.ndarray:
+    """Flat indices into :func:`leg_terrain_collision`'s ravelled filter stack of base-frame
+    points ``(x, y)`` over a map centred on ``hip``, each in its filter's layer: the cell of
+    :func:`~replicate.maps.position_cells` (the same rounding and clipping), in one pass."""
+    sx, sy = shape
+    i = x / resolution
+    i += (sx - 1) / 2 - hip[0] / resolution
+    np.rint(i, out=i)
+    np.clip(i, 0, sx - 1, out=i)
+    j = y / resolution
+    j += (sy - 1) / 2 - hip[1] / resolution
+    np.rint(j, out=j)
+    np.clip(j, 0, sy - 1, out=j)
+    i += filters * sx
+    i *= sy
+    i += j
+    return i.astype(np.intp)
 
 
 BOX, CYLINDER, SPHERE = 0, 1, 2
