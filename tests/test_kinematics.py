@@ -402,3 +402,19 @@ def test_self_collision_table_never_hides_a_collision():
         exact = _touching(leg, kin.joint_frames(q))
         assert exact.sum() > 10_000
         np.testing.assert_array_equal(self_collision(kin, q), exact)
+
+
+def test_the_terrain_checks_cell_lookup_is_position_cells():
+    """The leg-terrain check's fused lookup rounds and clips as ``maps.position_cells`` does,
+    points beyond the map and on half-cell boundaries included."""
+    from replicate.kinematics.collision import _stack_index
+    from replicate.maps import position_cells
+
+    rng = np.random.default_rng(3)
+    hip = leg_kinematics("LF").hip
+    x = hip[0] + np.concatenate([rng.uniform(-0.6, 0.6, 500), (np.arange(-25, 25) + 0.5) * 0.02])
+    y = hip[1] + np.concatenate([rng.uniform(-0.6, 0.6, 500), (np.arange(-25, 25) + 0.5) * 0.02])
+    layer = rng.integers(0, 4, len(x))
+    i, j = position_cells(x, y, (40, 36), 0.02, tuple(hip[:2]))
+    expected = (layer * 40 + i) * 36 + j
+    np.testing.assert_array_equal(_stack_index(x, y, layer, (40, 36), 0.02, hip), expected)

@@ -32,7 +32,7 @@ from replicate.kinematics.model import (
     collision_model,
     leg_kinematics,
 )
-from replicate.maps import edge_pad, position_cells
+from replicate.maps import edge_pad
 
 #: Largest spacing of collision points along a link [m].
 POINT_SPACING = 0.02
