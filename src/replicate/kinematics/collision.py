@@ -504,6 +504,9 @@ def _broad_phase(leg: str) -> _BroadPhase:
     return broad
 
 
+#: Added to the exact pass's reach when the table is built [m]: far above its rounding.
+_TABLE_SLACK = 1e-9
+
 #: Joint-space cell size of the self-collision table [rad] (:func:`_self_collision_table`).
 TABLE_STEP = 0.05
 #: How far outside the joint limits a configuration still uses the table [cells] (the IK accepts
@@ -532,9 +535,48 @@ class _SelfCollisionTable:
         return np.flatnonzero(~inside | self.maybe[flat])
 
 
+def _refine_marked_cells(
+    leg: str, centres: np.ndarray, maybe: np.ndarray, half: float, links: list[float]
+) -> None:
+    """Unmark (in place) the table cells whose centre keeps every enabled pair of a collision
+    point and an obstacle farther apart than the point's radius plus how far the point can move
+    within the cell (``half`` [rad] of every joint, the lever arms of ``links``): the distance
+    to a convex primitive changes by no more than the point moves, so no configuration of such
+    a cell touches (:func:`_touching`'s exact test, ``d < radius``)."""
+    kin = leg_kinematics(leg)
+    points = leg_collision_points(leg, terrain=False)
+    obstacles = self_collision_obstacles(leg)
+    grow = np.array(
+        [
+            half * sum(sum(links[j + 1 : k + 1]) + float(np.linalg.norm(c)) for j in range(k + 1))
+            for k, c in zip(points.joint, points.local, strict=True)
+        ]
+    )
+    pk, pm = np.nonzero(obstacles.enabled)  # the enabled (point, obstacle) pairs
+    reach = points.radius[pk] + grow[pk] + _TABLE_SLACK
+    kinds, sizes = obstacles.kind[pm], obstacles.size[pm]
+    marked = np.flatnonzero(maybe)
+    for start in range(0, len(marked), 1024):
+        cells = marked[start : start + 1024]
+        frames = kin.joint_frames(centres[cells])
+        world = np.concatenate(
+            [
+                points.local[lo:hi] @ rotation.transpose(0, 2, 1) + translation[:, None]
+                for (rotation, translation), (lo, hi) in zip(frames, points.slices, strict=True)
+            ],
+            axis=1,
+        )  # (C, K, 3), the points in their sorted order
+        offset = world[:, pk] - obstacles.centre[pm]  # (C, E, 3) from each pair's obstacle
+        local = np.einsum("cpa,pab->cpb", offset, obstacles.rotation[pm])
+        d = primitive_distance(
+            local.reshape(-1, 3), np.tile(kinds, len(cells)), np.tile(sizes, (len(cells), 1))
+        ).reshape(len(cells), len(pk))
+        maybe[cells[~np.any(d < reach, axis=1)]] = False
+
+
 @functools.lru_cache(maxsize=4)
 def _self_collision_table(leg: str) -> _SelfCollisionTable:
-    """The self-collision table of a leg (cached; about 0.3 s to build).
+    """The self-collision table of a leg (cached; about 0.4 s to build on the Xeon).
 
     A cell is marked when the broad phase of :func:`self_collision` at its centre passes a pair
     with each group's reach grown by how far its bounding sphere's centre can move within the
@@ -542,7 +584,8 @@ def _self_collision_table(leg: str) -> _SelfCollisionTable:
     the distance to joint j's axis is at most the chain's link lengths from joint j to the
     group's joint plus the centre's distance from that joint, and ``|d|`` is at most half a cell
     (plus the tolerance). So an unmarked cell holds no configuration the exact check would find
-    colliding: the table only saves work.
+    colliding: the table only saves work. The marked cells then go through the same bound on
+    every collision point (:func:`_refine_marked_cells`), which unmarks most of them.
     """
     kin = leg_kinematics(leg)
     broad = _broad_phase(leg)
@@ -570,6 +613,7 @@ def _self_collision_table(leg: str) -> _SelfCollisionTable:
         close = _close_pairs(broad, kin.joint_frames(centres[chunk]), obstacles.centre, reach2)
         if len(close):
             maybe[start + close[0]] = True
+    _refine_marked_cells(leg, centres, maybe, half, links)
     strides = np.array([counts[1] * counts[2], counts[2], 1], dtype=np.intp)
     table = _SelfCollisionTable(lower=lower, counts=counts, strides=strides, maybe=maybe)
     for array in (table.counts, table.strides, table.maybe):
