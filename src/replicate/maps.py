@@ -13,6 +13,7 @@ labels and the oracle are all built for LF, and every leg is planned on its mirr
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -83,9 +84,16 @@ def edge_pad(values: np.ndarray, pad: int | tuple[tuple[int, int], tuple[int, in
     side, or ``((before_0, after_0), (before_1, after_1))``."""
     (a, b), (c, d) = ((pad, pad), (pad, pad)) if isinstance(pad, int | np.integer) else pad
     n0, n1 = values.shape
-    i = np.clip(np.arange(-a, n0 + b), 0, n0 - 1)
-    j = np.clip(np.arange(-c, n1 + d), 0, n1 - 1)
+    i, j = _edge_indices(n0, int(a), int(b)), _edge_indices(n1, int(c), int(d))
     return values[i[:, None], j]
+
+
+@functools.lru_cache(maxsize=64)
+def _edge_indices(n: int, before: int, after: int) -> np.ndarray:
+    """The clipped indices of :func:`edge_pad` along one axis (cached, read-only)."""
+    index = np.clip(np.arange(-before, n + after), 0, n - 1)
+    index.setflags(write=False)
+    return index
 
 
 def map_extent(shape: tuple[int, int], resolution: float) -> tuple[float, float, float, float]:

@@ -236,11 +236,11 @@ def _stack_index(
     i = x / resolution
     i += (sx - 1) / 2 - hip[0] / resolution
     np.rint(i, out=i)
-    np.clip(i, 0, sx - 1, out=i)
+    np.minimum(np.maximum(i, 0, out=i), sx - 1, out=i)  # np.clip, without its overhead
     j = y / resolution
     j += (sy - 1) / 2 - hip[1] / resolution
     np.rint(j, out=j)
-    np.clip(j, 0, sy - 1, out=j)
+    np.minimum(np.maximum(j, 0, out=j), sy - 1, out=j)
     i += filters * sx
     i *= sy
     i += j
