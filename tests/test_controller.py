@@ -14,7 +14,15 @@ from conftest import hold_standing
 
 from replicate.kinematics import LEGS
 from replicate.sim import walk
-from replicate.sim.feet import SOLE_LENGTH, SOLE_WIDTH, sole_spheres, spring_stability
+from replicate.sim.feet import (
+    SOFT_HALVES,
+    SOFT_SEGMENT,
+    SOLE_LENGTH,
+    SOLE_WIDTH,
+    sole_spheres,
+    spring_stability,
+    tip_sphere,
+)
 from replicate.sim.robot import Robot, stance_forces
 from replicate.sim.world import Heightfield, load_terrain
 
@@ -76,16 +84,30 @@ def _sole_penetration(client, robot: Robot, terrain_field: Heightfield, leg: str
     return deepest
 
 
+def _flat_sole_spheres(foot: str) -> np.ndarray:
+    """Centres (x, y, z) of a sole's collision spheres in the sole's frame, the soft sole's
+    halves flattened (as under load)."""
+    if foot == "flat":
+        return np.array(sole_spheres((SOLE_LENGTH, SOLE_WIDTH, 0.01), (0.0, 0.0, 0.0)))
+    plate = SOLE_LENGTH - 2 * SOFT_SEGMENT
+    spheres = sole_spheres((plate, SOLE_WIDTH, 0.01), (0.0, 0.0, 0.0))
+    for along, side in SOFT_HALVES.values():
+        x, _, z = tip_sphere(along)
+        spheres.append((along * plate / 2 + x, side * SOLE_WIDTH / 4, z))
+    return np.array(spheres)
+
+
 @pytest.mark.parametrize("foot", ["flat", "soft"])
 @pytest.mark.parametrize("direction", ["along", "across"])
 def test_a_2cm_ridge_under_the_sole_does_not_pass_into_it(client, foot, direction):
     """A 2 cm wide, 3 cm high ridge (flat crest, 45 deg flanks on the 5 mm grid) under the front
-    left sole, placed midway between two sphere rows (the worst case): the loaded sole rests on
-    it, penetrated by at most 5 mm."""
+    left sole, placed midway across the widest gap between sphere rows (the worst case; for the
+    soft sole, between the plate's outer row and the halves' tip spheres): the loaded sole
+    rests on it, penetrated by at most 5 mm."""
     spawn = walk.spawn_feet(np.zeros(2), 0.0)[LEGS.index("LF")]
-    spheres = np.array(sole_spheres((SOLE_LENGTH, SOLE_WIDTH, 0.01), (0.0, 0.0, 0.0)))
-    rows = np.unique(np.round(spheres[:, 1 if direction == "along" else 0], 6))
-    gap = (rows[0] + rows[1]) / 2 if direction == "along" else (rows[2] + rows[3]) / 2
+    rows = np.unique(np.round(_flat_sole_spheres(foot)[:, 1 if direction == "along" else 0], 6))
+    widest = int(np.argmax(np.diff(rows)))
+    gap = (rows[widest] + rows[widest + 1]) / 2
     r = 0.005
     x = -1.0 + np.arange(401) * r
     y = -0.75 + np.arange(301) * r

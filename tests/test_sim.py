@@ -323,7 +323,7 @@ def test_walk_config_rejects_bad_input():
 def test_each_foot_walks_one_metre_on_flat_ground(foot, planner):
     """The acceptance walk (issues 7 and 13): 1 m on flat ground without falling, every swing
     touching where planned, the stance feet not slipping (mean <= 0.5 cm, max <= 2 cm), the
-    base level within 1.5 deg (raw; the soft feet within 2 deg, see below), no swing collision,
+    base level within 1.5 deg (raw), no swing collision,
     no IK failure, every nominal >= 5 cm inside the workspace, the first patches mapped."""
     result = walk.run_walk(
         walk.WalkConfig(terrain="flat", foot=foot, planner=planner, distance=1.0, seed=1)
@@ -342,10 +342,7 @@ def test_each_foot_walks_one_metre_on_flat_ground(foot, planner):
     slips = result.slips["slip_m"]
     assert slips.mean() <= 0.005 and slips.max() <= 0.02
     summary = result.summary()
-    # Not met by the soft feet (1.6-1.9 deg, environment.md): the precurved halves unload and
-    # spring back under the lightly loaded diagonal foot in a swing.
-    tilt = 1.5 if foot != "soft" else 2.0
-    assert max(summary["max_abs_roll_deg_raw"], summary["max_abs_pitch_deg_raw"]) <= tilt
+    assert max(summary["max_abs_roll_deg_raw"], summary["max_abs_pitch_deg_raw"]) <= 1.5
     assert summary["swing_collisions"] == 0 and summary["ik_failures"] == 0
     assert summary["min_nominal_margin_m"] >= gait.NOMINAL_MARGIN - 1e-9
     assert footholds["patch_missing"].iloc[:4].max() <= 0.02
@@ -461,3 +458,32 @@ def test_difference_interval_against_scipys_welch_test():
     )
     table = compare_planners(runs)
     assert table["max_abs_roll_deg_difference"].tolist() == [-3.0]
+
+
+def test_the_foot_terrain_friction_is_the_documented_coefficient(client):
+    """Bullet multiplies the friction of both bodies: on the terrain (TERRAIN_FRICTION) a box of
+    the feet's FRICTION, pushed at its centre of mass, holds (creeps < 2 cm) under 0.85 x
+    FRICTION x its weight and slides under 1.15 x, on PyBullet's own state. With 0.8 on both
+    bodies (the pair's 0.64) it slid 6.5 cm at 0.85 x."""
+    from replicate.sim.robot import FRICTION
+
+    load_terrain(client, Heightfield(np.zeros((81, 81)), 0.01, (-0.4, -0.4)))
+
+    def travel(ratio: float) -> float:
+        shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[0.05] * 3, physicsClientId=client)
+        box = pb.createMultiBody(1.0, shape, basePosition=[0, 0, 0.05], physicsClientId=client)
+        pb.changeDynamics(box, -1, lateralFriction=FRICTION, physicsClientId=client)
+        for _ in range(100):
+            pb.stepSimulation(physicsClientId=client)
+        start = pb.getBasePositionAndOrientation(box, physicsClientId=client)[0]
+        for _ in range(240):
+            centre = pb.getBasePositionAndOrientation(box, physicsClientId=client)[0]
+            force = [ratio * FRICTION * 9.81, 0.0, 0.0]
+            pb.applyExternalForce(box, -1, force, centre, pb.WORLD_FRAME, physicsClientId=client)
+            pb.stepSimulation(physicsClientId=client)
+        end = pb.getBasePositionAndOrientation(box, physicsClientId=client)[0]
+        pb.removeBody(box, physicsClientId=client)
+        return end[0] - start[0]
+
+    assert abs(travel(0.85)) < 0.02
+    assert travel(1.15) > 0.05

@@ -366,7 +366,7 @@ class LegKinematics:
         bb, cc = self._bc
         k = (px**2 + pz**2 - bb - cc) / (2.0 * self._knee_r)
         reach = np.abs(k) <= 1.0
-        bend = np.arccos(np.clip(k, -1.0, 1.0))
+        bend = np.arccos(np.minimum(np.maximum(k, -1.0), 1.0))  # np.clip, without its overhead
         # Knee inward: front legs bend to the negative side of the straight leg, hind legs positive.
         phi = self._knee_delta + (-bend if (self.front == (s3 > 0)) else bend)
         cphi, sphi = np.cos(phi), np.sin(phi)

@@ -21,18 +21,17 @@ below 1 for the lightest part (:func:`spring_stability`, tested).
 
 The base link gets a 1e-3 kg inertial (the URDF has none, and PyBullet would add 1 kg with a
 unit inertia). The variants are written (atomically) to
-``data/cache/urdf/anymal_c_<foot>_<hash>.urdf``, keyed by the source URDF's hash and this
-module's parameters; mesh paths are made absolute so that the GUI shows the robot. Nothing is
-ever hand-edited.
+``data/cache/urdf/anymal_c_<foot>_<hash>.urdf``, keyed by the hash of the generated file itself
+(any change to the source URDF or to this module's generation gives a new file); mesh paths are
+made absolute so that the GUI shows the robot. Nothing is ever hand-edited.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import xml.etree.ElementTree as ET
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -117,8 +116,10 @@ def _link(
     mass: float,
     box: tuple[float, float, float] | None = None,
     xyz: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    spheres: list[tuple[float, float, float]] | None = None,
 ) -> ET.Element:
-    """A link with a box collision (and visual) centred at ``xyz``, or a point-like mass."""
+    """A link with a box visual centred at ``xyz`` colliding through ``spheres`` (default: the
+    :func:`sole_spheres` grid under the box), or a point-like mass."""
     link = ET.Element("link", name=name)
     inertial = ET.SubElement(link, "inertial")
     ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.9g}" for v in xyz), rpy="0 0 0")
@@ -131,7 +132,7 @@ def _link(
         ET.SubElement(
             ET.SubElement(visual, "geometry"), "box", size=" ".join(f"{v:.9g}" for v in box)
         )
-        for centre in sole_spheres(box, xyz):
+        for centre in sole_spheres(box, xyz) if spheres is None else spheres:
             collision = ET.SubElement(link, "collision")
             ET.SubElement(
                 collision, "origin", xyz=" ".join(f"{v:.9g}" for v in centre), rpy="0 0 0"
@@ -155,6 +156,15 @@ def sole_spheres(
     ys = np.linspace(cy - ly / 2 + r, cy + ly / 2 - r, ny) if ny > 1 else np.array([cy])
     z = cz - lz / 2 + r
     return [(float(x), float(y), z) for x in xs for y in ys]
+
+
+def tip_sphere(along: float) -> tuple[float, float, float]:
+    """The one collision sphere of a soft toe (``along`` = +1) or heel (-1) half, in the half's
+    hinge frame: at its tip, touching the bottom face. The precurved tip is what touches first
+    and what a loaded half presses on; one sphere per half instead of :func:`sole_spheres`' two
+    saves 4 of 14 contacts per foot (soft walks about 15 % faster). Its gap to the plate's outer
+    sphere row is 4.0 - 2.4 = 1.6 cm, narrower than a 2 cm ridge (tested)."""
+    return (along * (SOFT_SEGMENT - SPHERE_RADIUS), 0.0, -SOLE_THICKNESS / 2 + SPHERE_RADIUS)
 
 
 def _joint(
@@ -242,7 +252,13 @@ def _sole_links(leg: str, foot: str) -> list[ET.Element]:
                 SPRINGS[name].limit,
                 (0.0, along * soft_precurve(), 0.0),
             ),
-            _link(f"{leg}_{name}", MASSES["segment"], half, (along * SOFT_SEGMENT / 2, 0.0, 0.0)),
+            _link(
+                f"{leg}_{name}",
+                MASSES["segment"],
+                half,
+                (along * SOFT_SEGMENT / 2, 0.0, 0.0),
+                [tip_sphere(along)],
+            ),
         ]
     return elements
 
@@ -298,34 +314,18 @@ def _variant(source: str, foot: str, mesh_root: Path) -> bytes:
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
 
-def _parameters() -> dict:
-    return {
-        "sole": [SOLE_LENGTH, SOLE_WIDTH, SOLE_THICKNESS, CONTACT_OFFSET, ANKLE_HEIGHT],
-        "segment": SOFT_SEGMENT,
-        "springs": {k: asdict(v) for k, v in SPRINGS.items()},
-        "masses": MASSES,
-        "spheres": [SPHERE_RADIUS, *SPHERE_PITCH],
-        "halves": SOFT_HALVES,
-        "version": 9,
-    }
-
-
 def foot_urdf(foot: str, cache: Path | None = None) -> Path:
     """Path of the ANYmal C URDF with ``foot`` (``"ball"``, ``"flat"`` or ``"soft"``), generated
     into the cache on first use."""
     if foot not in FEET:
         raise ValueError(f"unknown foot {foot!r}; the simulation has {FEET}")
     source_path = anymal_c_urdf()
-    source = source_path.read_text()
-    key = hashlib.sha256((source + json.dumps(_parameters(), sort_keys=True)).encode()).hexdigest()[
-        :12
-    ]
-    folder = (cache or cache_dir()) / "urdf"
-    path = folder / f"anymal_c_{foot}_{key}.urdf"
+    # .../share/example-robot-data/robots/<desc>/urdf/anymal.urdf -> .../share
+    variant = _variant(source_path.read_text(), foot, source_path.parents[4])
+    key = hashlib.sha256(variant).hexdigest()[:12]  # the file itself: any change, a new name
+    path = (cache or cache_dir()) / "urdf" / f"anymal_c_{foot}_{key}.urdf"
     if not path.is_file():
-        # .../share/example-robot-data/robots/<desc>/urdf/anymal.urdf -> .../share
-        mesh_root = source_path.parents[4]
-        atomic_write_bytes(path, _variant(source, foot, mesh_root))
+        atomic_write_bytes(path, variant)
     return path
 
 

@@ -87,7 +87,7 @@ def support_target(
 
 def smoothstep(s: np.ndarray | float) -> np.ndarray | float:
     """Quintic 0 -> 1 with zero velocity and acceleration at both ends."""
-    s = np.clip(s, 0.0, 1.0)
+    s = np.minimum(np.maximum(s, 0.0), 1.0)  # np.clip without its overhead (called per tick)
     return s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
 
 

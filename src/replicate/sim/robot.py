@@ -393,11 +393,22 @@ def stance_forces(feet: np.ndarray, weight: float, load: np.ndarray) -> np.ndarr
     negative forces (the centre of mass outside the support) are clipped and the rest rescaled."""
     load = np.minimum(np.maximum(np.asarray(load, dtype=float), 0.0), 1.0)
     a = np.vstack([np.ones(4), feet[:, 0], feet[:, 1]])  # (3, 4)
-    b = np.array([weight, 0.0, 0.0])
-    try:
-        f = load * (a.T @ np.linalg.solve((a * load) @ a.T, b))
-    except np.linalg.LinAlgError:  # fewer than three loaded feet, or collinear ones
-        f = load * (a.T @ np.linalg.lstsq((a * load) @ a.T, b, rcond=None)[0])
+    m = (a * load) @ a.T  # symmetric 3 x 3
+    # m x = (weight, 0, 0): x = weight m^-1 e_0, m^-1's first column by cofactors (a 3 x 3
+    # np.linalg.solve costs more in overhead than this whole function at 250 Hz).
+    cofactors = np.array(
+        [
+            m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1],
+            m[1, 2] * m[2, 0] - m[1, 0] * m[2, 2],
+            m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0],
+        ]
+    )
+    det = float(m[0] @ cofactors)
+    if abs(det) > 1e-12 * float(np.abs(m).max()) ** 3:
+        f = load * (a.T @ (cofactors * (weight / det)))
+    else:  # fewer than three loaded feet, or collinear ones
+        b = np.array([weight, 0.0, 0.0])
+        f = load * (a.T @ np.linalg.lstsq(m, b, rcond=None)[0])
     f = np.maximum(f, 0.0)
     total = f.sum()
     return f * (weight / total) if total > 0 else np.full(4, weight / 4)

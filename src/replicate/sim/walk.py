@@ -63,16 +63,31 @@ from replicate.sim.world import Heightfield, as_heightfield, load_terrain
 
 PLANNERS = ("cnn", "oracle", "baseline")
 #: Bump when the controller's behaviour changes: stored platform runs are keyed by it.
-SIMULATION_VERSION = 4
+SIMULATION_VERSION = 5
 TIME_STEP = 2e-3  # [s]
 CONTROL_EVERY = 2  # physics steps per control update (250 Hz); the joint impedance every step
 BODY_CHECK_EVERY = 10  # physics steps between checks for a body on the ground (50 Hz)
 START_SCAN = (1.0, 0.8)  # [m] half-size of the start area mapped before the robot stands in it
+#: [m] half-size of the window scanned before each plan: the swing leg's 40 x 40 patch (0.4 m
+#: from its hip) and a cell more, 1,764 rays (a 1.5 x 1.4 m window around the base took 5,400
+#: and 8 % of a walk's wall time)
+PLAN_SCAN = (0.42, 0.42)
 REPLAN_DISTANCE, REPLAN_TILT = 0.03, math.radians(3.0)  # [m], [rad]: the re-planning rule
 LOAD_RAMP = 0.3  # share of a shift over which a leg's load fades in or out
 LIFTED, DESCENT = 0.3, 0.7  # swing phases: lift done, descent begins (gait.swing_point)
 SHANK_HEIGHT = 0.05  # [m] a swing contact this far above the FOOT frame is the shank's
 SOLVER_ITERATIONS = 10
+#: Base roll/pitch feedback (:meth:`_Walker._tilt_corrected`): proportional gain, integral gain
+#: [1/s] and the integral's clamp [rad s] (at most 1.7 deg of correction from the integral).
+#: Chosen by measurement on 1 m flat walks (soft feet, 2 seeds, both planners): max raw tilt
+#: without feedback 1.5-1.9 deg; 1/5: 1.2-1.5; 1.5/10: 1.3-1.5; 2/10: about the same; 3/20
+#: oscillates (slip 2.5-5 cm).
+TILT_GAIN = 1.5
+TILT_INTEGRAL_GAIN = 10.0
+TILT_INTEGRAL_LIMIT = 0.003
+#: [rad] the largest correction (the re-planning rule's 3 deg): a foot caught on an obstacle
+#: tilts the base far more, and the feedback must not turn that into a push over.
+TILT_LIMIT = math.radians(3.0)
 SETTLE_TIME = 0.5  # [s] standing before the walk
 TOUCHDOWN_FORCE = 30.0  # [N] normal force that ends a swing
 FALL_TILT = math.radians(35.0)
@@ -387,6 +402,7 @@ class _Walker:
         self.base_pos = self.state.position.copy()
         self.base_rpy = np.zeros(3)
         self.base_rotation = np.eye(3)
+        self.tilt_integral = np.zeros(2)  # [rad s] of the roll/pitch error
         self.targets = self.robot.foot_positions(self.state)
         self.load = np.ones(len(LEGS))
         self.stance_start = self.robot.sole_points()  # where each stance began
@@ -423,7 +439,7 @@ class _Walker:
         legs keep their last target and are counted); the static feed-forward on the measured
         state with each leg's load share."""
         self.state = self.robot.base_state()
-        local = (self.targets - self.base_pos) @ self.base_rotation
+        local = (self.targets - self.base_pos) @ self._tilt_corrected()
         if self.swinging is not None:  # the swing foot tracks its path in the world
             k = self.swinging
             local[k] = (self.targets[k] - self.state.position) @ self.state.rotation
@@ -433,6 +449,21 @@ class _Walker:
         self.ik_failures += int((~ok).sum())
         self.robot.command(self.q_cmd, (self.q_cmd - previous) / (CONTROL_EVERY * TIME_STEP))
         self.robot.feedforward(self.state, self.robot.joint_positions(), self.load)
+
+    def _tilt_corrected(self) -> np.ndarray:
+        """The planned base rotation turned against the measured roll and pitch error (PI):
+        the stance legs' targets in this frame lengthen the legs on the side that sags, so the
+        base tracks the planned pose instead of settling into the soles' and joints' compliance
+        (a base-pose feedback as a whole-body controller's). The error's integral is clamped
+        to :data:`TILT_INTEGRAL_LIMIT`, the correction to :data:`TILT_LIMIT`."""
+        error_rotation = self.base_rotation.T @ self.state.rotation  # body frame
+        error = np.array([error_rotation[2, 1], -error_rotation[2, 0]])  # roll, pitch [rad]
+        integral = self.tilt_integral + error * (CONTROL_EVERY * TIME_STEP)
+        limit = TILT_INTEGRAL_LIMIT
+        self.tilt_integral = np.minimum(np.maximum(integral, -limit), limit)
+        correction = -(TILT_GAIN * error + TILT_INTEGRAL_GAIN * self.tilt_integral)
+        correction = np.minimum(np.maximum(correction, -TILT_LIMIT), TILT_LIMIT)
+        return self.base_rotation @ gait.rpy_matrix(np.array([correction[0], correction[1], 0.0]))
 
     def _check_fall(self) -> bool:
         state = self.state
@@ -648,12 +679,12 @@ class _Walker:
             rows[-1].update(touchdown_x=x, touchdown_y=y, touchdown_z=z)
 
     def _plan(self, k: int, nominal: np.ndarray) -> tuple[Any, np.ndarray | None]:
-        """Map around the robot, then let the planner choose on the swing leg's hip-centred
-        patch (the hip where the base now stands, as the foot will land)."""
+        """Map the swing leg's hip-centred patch (the hip where the base now stands, as the foot
+        will land), then let the planner choose on it."""
         self.phase = "plan"
         self.state = self.robot.base_state()
-        self.map.update((self.state.position[0], self.state.position[1]), (0.75, 0.7))
         hip = self.robot.hip_positions(self.state)[k]
+        self.map.update((hip[0], hip[1]), PLAN_SCAN)
         patch = self.map.patch((hip[0], hip[1]))
         elevation = patch.heights - hip[2]
         try:

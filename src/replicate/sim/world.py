@@ -36,6 +36,8 @@ PLATFORM_VERSION = 2
 MARGIN_BEHIND, MARGIN_SIDE, MARGIN_AHEAD = 0.8, 0.6, 1.0
 #: The base's start from a user array's low-x edge: hind feet (0.36 m behind) about 0.3 m in [m].
 USER_START = 0.7
+#: The terrain's lateral friction: Bullet multiplies both bodies' (see :func:`load_terrain`).
+TERRAIN_FRICTION = 1.0
 
 
 @dataclass(frozen=True)
@@ -354,5 +356,8 @@ def load_terrain(client: int, field: Heightfield) -> int:
     (xa, xb), (ya, yb) = field.extent
     centre = [(xa + xb) / 2, (ya + yb) / 2, (h.min() + h.max()) / 2]
     body = pb.createMultiBody(0, shape, basePosition=centre, physicsClientId=client)
-    pb.changeDynamics(body, -1, lateralFriction=0.8, physicsClientId=client)
+    # Bullet's friction of a contact is the product of both bodies' (btManifoldResult): the
+    # terrain's 1.0 makes a foot's own (robot.FRICTION, 0.8) the pair's, as documented; with
+    # 0.8 here it was 0.64 (tests/test_sim.py measures it on PyBullet's state).
+    pb.changeDynamics(body, -1, lateralFriction=TERRAIN_FRICTION, physicsClientId=client)
     return body
