@@ -9,15 +9,16 @@
   the sole adapts in pitch (a half folds around a bump or into a hollow) and in roll (the left
   and right halves fold differently across a ridge or a side slope), and springs back in swing.
 
-Every sole's bottom lies 0.0075 m below the FOOT frame at rest, where the ball's contact point
-is, so :attr:`replicate.kinematics.LegKinematics.contact_offset` holds for all three feet. Soles
-collide through spheres of radius :data:`SPHERE_RADIUS` in a grid under each sole part, at most
-:data:`SPHERE_PITCH` apart along and across the sole, so nothing 2 cm wide passes between them
-(a 2 cm ridge under a sole penetrates it by at most a few millimetres, tested). Passive joints are
+Every sole's bottom lies 0.0075 m below the FOOT frame at rest, where the ball's contact point is,
+so :attr:`replicate.kinematics.LegKinematics.contact_offset` holds for all three feet. Soles collide
+through spheres of radius :data:`SPHERE_RADIUS`: a grid under the flat sole and the soft plate, at
+most :data:`SPHERE_PITCH` apart along and across, and one at the tip of each soft half
+(:func:`tip_sphere`), so no gap between spheres is wider than 1.6 cm and nothing 2 cm wide passes
+between them (a 2 cm ridge under a sole penetrates it by at most 5 mm, tested). Passive joints are
 springs applied as explicit torques ``tau = -k q - d qdot`` by :class:`replicate.sim.robot.Robot`
 (their motors disabled); :data:`SPRINGS` lists them. Masses and dampings are chosen so that the
-explicit springs are stable at the walk's time step: ``sqrt(k / I) dt`` and ``d dt / I`` stay
-below 1 for the lightest part (:func:`spring_stability`, tested).
+explicit springs are stable at the walk's time step: ``sqrt(k / I) dt`` and ``d dt / I`` stay below
+1 for the lightest part (:func:`spring_stability`, tested).
 
 The base link gets a 1e-3 kg inertial (the URDF has none, and PyBullet would add 1 kg with a
 unit inertia). The variants are written (atomically) to
