@@ -535,6 +535,16 @@ class _SelfCollisionTable:
         return np.flatnonzero(~inside | self.maybe[flat])
 
 
+def _cell_motion(half: float, links: list[float], joint: int, point: np.ndarray) -> float:
+    """How far a point at ``point`` in ``joint``'s frame can move when every joint turns by at
+    most ``half`` [rad] [m]: the sum over the joints up to its own of ``half`` times the
+    distance to that joint's axis, bounded by the link lengths ``links`` (parent joint -> joint
+    k) from that joint to ``joint`` plus the point's distance from ``joint``'s origin."""
+    return half * sum(
+        sum(links[j + 1 : joint + 1]) + float(np.linalg.norm(point)) for j in range(joint + 1)
+    )
+
+
 def _refine_marked_cells(
     leg: str, centres: np.ndarray, maybe: np.ndarray, half: float, links: list[float]
 ) -> None:
@@ -546,12 +556,8 @@ def _refine_marked_cells(
     kin = leg_kinematics(leg)
     points = leg_collision_points(leg, terrain=False)
     obstacles = self_collision_obstacles(leg)
-    grow = np.array(
-        [
-            half * sum(sum(links[j + 1 : k + 1]) + float(np.linalg.norm(c)) for j in range(k + 1))
-            for k, c in zip(points.joint, points.local, strict=True)
-        ]
-    )
+    moves = zip(points.joint, points.local, strict=True)
+    grow = np.array([_cell_motion(half, links, int(k), c) for k, c in moves])
     pk, pm = np.nonzero(obstacles.enabled)  # the enabled (point, obstacle) pairs
     reach = points.radius[pk] + grow[pk] + _TABLE_SLACK
     kinds, sizes = obstacles.kind[pm], obstacles.size[pm]
@@ -596,13 +602,7 @@ def _self_collision_table(leg: str) -> _SelfCollisionTable:
     # Joint j's axis passes through its origin: the distance from it to a group centre of joint
     # k is at most the link lengths from joint j to k plus the centre's distance from joint k.
     links = [float(np.linalg.norm(t)) for t in kin.joint_offsets]  # parent joint -> joint k
-    grow = np.array(
-        [
-            half * sum(sum(links[j + 1 : k + 1]) + float(np.linalg.norm(c)) for j in range(k + 1))
-            for k, local in broad.centres
-            for c in local
-        ]
-    )
+    grow = np.array([_cell_motion(half, links, k, c) for k, local in broad.centres for c in local])
     grown = broad.reach + grow[:, None]
     reach2 = np.where(grown > 0, grown**2 - np.sum(obstacles.centre**2, axis=1), -np.inf)
     axes = [lower[j] + (np.arange(counts[j]) + 0.5) * TABLE_STEP for j in range(3)]

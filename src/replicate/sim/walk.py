@@ -85,9 +85,9 @@ SOLVER_ITERATIONS = 10
 TILT_GAIN = 1.5
 TILT_INTEGRAL_GAIN = 10.0
 TILT_INTEGRAL_LIMIT = 0.003
-#: [rad] the largest correction (the re-planning rule's 3 deg): a foot caught on an obstacle
+#: [rad] the largest correction, the re-planning rule's tilt: a foot caught on an obstacle
 #: tilts the base far more, and the feedback must not turn that into a push over.
-TILT_LIMIT = math.radians(3.0)
+TILT_LIMIT = REPLAN_TILT
 SETTLE_TIME = 0.5  # [s] standing before the walk
 TOUCHDOWN_FORCE = 30.0  # [N] normal force that ends a swing
 FALL_TILT = math.radians(35.0)
