@@ -10,7 +10,7 @@ from replicate.profiles import DEFAULT, PROFILES, get_profile, profile_fields
 
 
 def test_profiles_exist_and_are_frozen():
-    assert set(PROFILES) == {"smoke", "default", "paper"}
+    assert set(PROFILES) == {"smoke", "default", "paper", "study"}
     assert get_profile("default") == DEFAULT
     with pytest.raises(dataclasses.FrozenInstanceError):
         DEFAULT.seed = 3  # type: ignore[misc]
@@ -22,6 +22,27 @@ def test_smoke_and_paper_differ_from_default_only_where_they_must():
         assert "name" in changed
         # Map geometry is the paper's in every profile: a smaller run is smaller, not different.
         assert not changed & {"resolution", "patch_cells", "smoothing_cells"}
+
+
+def test_the_study_is_the_default_platform_at_six_alpha_d_and_twenty_seeds():
+    """Issue 26's 780 walks: the default's network and everything else, only the platform's
+    seeds and the alpha_d values differ."""
+    from replicate.study import study_conditions
+
+    study = PROFILES["study"]
+    changed = {f for f in profile_fields() if getattr(study, f) != getattr(DEFAULT, f)}
+    assert changed == {
+        "name",
+        "platform_seeds",
+        "platform_alpha_d_sweep",
+        "platform_sweep_seeds",
+        "platform_network",
+    }
+    runs = study_conditions(study)
+    assert len(runs) == 780 and len({r.stem for r in runs}) == 780
+    alpha = {r.alpha_d or study.platform_alpha_d for r in runs if r.planner != "baseline"}
+    assert alpha == {5.0, 10.0, 20.0, 35.0, 70.0, 140.0}
+    assert sum(r.planner == "baseline" for r in runs) == 60
 
 
 def test_overrides_are_typed_and_unknown_keys_rejected():

@@ -86,6 +86,10 @@ class Profile:
     platform_alpha_d: float = 35.0  # [classes per metre] eq. 2's weight: the paper's 35, read so
     platform_alpha_d_sweep: str = "10,70"  # [classes/m] the trade-off's other values (small)
     platform_sweep_seeds: int = 2  # runs per (alpha_d, foot, planner) of the sweep
+    platform_network: str = ""  # profile whose trained network a study adopts ("" = this one)
+
+    # The alpha_d study (replicate.study, notebook 07)
+    study_profile: str = "study"  # the profile whose committed study notebook 07 draws
 
     # Figures
     figure_dpi: int = 150  # [dots per inch] PNG resolution
@@ -120,6 +124,17 @@ SMOKE = replace(
     platform_distance=0.3,
     platform_alpha_d_sweep="70",
     platform_sweep_seeds=1,
+    study_profile="smoke",  # notebook 07 draws the smoke chain's own runs: a tiny study
+)
+#: The alpha_d study (replicate.study, ``make study``): notebook 06's conditions at six alpha_d
+#: values x 20 seeds, each seed its own layout, with the default profile's network: 780 walks.
+STUDY = replace(
+    DEFAULT,
+    name="study",
+    platform_seeds=20,
+    platform_alpha_d_sweep="5,10,20,70,140",
+    platform_sweep_seeds=20,
+    platform_network="default",
 )
 PAPER = replace(
     DEFAULT,
@@ -146,7 +161,7 @@ PAPER = replace(
     train_bf16=False,
 )
 
-PROFILES: dict[str, Profile] = {p.name: p for p in (SMOKE, DEFAULT, PAPER)}
+PROFILES: dict[str, Profile] = {p.name: p for p in (SMOKE, DEFAULT, PAPER, STUDY)}
 
 
 def profile_fields() -> tuple[str, ...]:

@@ -10,6 +10,8 @@ and a changed parameter never reuses a stale run. Runs go to ``workers`` spawned
 
 from __future__ import annotations
 
+import functools
+import gzip
 import hashlib
 import json
 import multiprocessing as mp
@@ -26,7 +28,7 @@ from replicate.sim.feet import FEET, foot_urdf
 from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within
 from replicate.sim.walk import PLANNERS, SIMULATION_VERSION, WalkConfig, run_walk
 from replicate.sim.world import PLATFORM_VERSION
-from replicate.storage import atomic_write, atomic_write_json, read_json, run_metadata
+from replicate.storage import atomic_write_bytes, atomic_write_json, read_json, run_metadata
 
 #: The log's rows kept in the stored CSV [s] (the figures need no more).
 LOG_PERIOD = 0.02
@@ -125,6 +127,13 @@ def walk_config(profile, condition: Condition, checkpoint: Path | None) -> WalkC
 def _file_hash(path: Path | None) -> str | None:
     if path is None:
         return None
+    stat = Path(path).stat()
+    return _hash_of(str(Path(path).resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=8)
+def _hash_of(path: str, mtime_ns: int, size: int) -> str:
+    """A file's hash, read once per version of the file (a study keys hundreds of runs)."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
@@ -143,25 +152,71 @@ def _key(config: WalkConfig, checkpoint_hash: str | None) -> str:
     return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _run_one(config: WalkConfig, key: str, out_dir: Path, stem: str) -> dict[str, Any]:
-    """Worker: one walk, its three files written atomically; returns the summary."""
+@dataclass(frozen=True)
+class RunFiles:
+    """A finished walk as the bytes of its stored files: what a pool worker writes and what a
+    study's Ray task hands its driver to write (the same bytes either way)."""
+
+    summary: dict[str, Any]
+    log: bytes  # the per-tick log at LOG_PERIOD, CSV, gzip without a file name or time stamp
+    footholds: bytes  # the footholds table (replicate.sim.steps' per-step measures), CSV
+
+
+def walk_files(config: WalkConfig) -> RunFiles:
+    """One walk (one thread), encoded as :class:`RunFiles`."""
     import torch
 
     torch.set_num_threads(1)
     result = run_walk(config)
-    summary = result.summary()
-    atomic_write(
-        out_dir / f"{stem}_log.csv.gz",
-        lambda p: result.log.to_csv(p, index=False, compression={"method": "gzip", "mtime": 0}),
+    return RunFiles(
+        summary=result.summary(),
+        log=gzip.compress(result.log.to_csv(index=False).encode(), mtime=0),
+        footholds=result.footholds.to_csv(index=False).encode(),
     )
-    atomic_write(
-        out_dir / f"{stem}_footholds.csv", lambda p: result.footholds.to_csv(p, index=False)
-    )
+
+
+def write_run(out_dir: Path, stem: str, key: str, config: WalkConfig, files: RunFiles) -> None:
+    """A run's three files under ``out_dir``, each atomically; the summary's JSON last (a run
+    is stored once its JSON with the key is there)."""
+    out_dir = Path(out_dir)
+    atomic_write_bytes(out_dir / f"{stem}_log.csv.gz", files.log)
+    atomic_write_bytes(out_dir / f"{stem}_footholds.csv", files.footholds)
     atomic_write_json(
         out_dir / f"{stem}.json",
-        {"key": key, "summary": summary, "config": config.describe()},
+        {"key": key, "summary": files.summary, "config": config.describe()},
     )
-    return summary
+
+
+def stored_summary(out_dir: Path, stem: str, key: str) -> dict[str, Any] | None:
+    """The summary of the run stored under ``out_dir`` as ``stem`` when its key is ``key`` and
+    its files are complete; None otherwise (missing, corrupt, or of other parameters)."""
+    path = Path(out_dir) / f"{stem}.json"
+    if not path.is_file():
+        return None
+    try:
+        stored = read_json(path)
+    except ValueError:
+        return None
+    complete = all((Path(out_dir) / f"{stem}{s}").is_file() for s in RUN_SUFFIXES)
+    return stored["summary"] if stored.get("key") == key and complete else None
+
+
+#: The files of a stored run besides its JSON: the log and the footholds table.
+RUN_SUFFIXES = ("_log.csv.gz", "_footholds.csv")
+
+
+def run_key(profile, condition: Condition, checkpoint: Path | None) -> tuple[WalkConfig, str]:
+    """A condition's walk configuration and its key (:func:`_key`, over the checkpoint's hash
+    when the walk uses one)."""
+    config = walk_config(profile, condition, checkpoint)
+    return config, _key(config, _file_hash(config.checkpoint))
+
+
+def _run_one(config: WalkConfig, key: str, out_dir: Path, stem: str) -> dict[str, Any]:
+    """Pool worker: one walk, its three files written atomically; returns the summary."""
+    files = walk_files(config)
+    write_run(out_dir, stem, key, config, files)
+    return files.summary
 
 
 def run_platform(
@@ -180,22 +235,15 @@ def run_platform(
     out_dir.mkdir(parents=True, exist_ok=True)
     if checkpoint is not None and not Path(checkpoint).is_file():
         raise FileNotFoundError(f"no trained network at {checkpoint}: run notebook 04 first")
-    checkpoint_hash = _file_hash(checkpoint)
     every = conditions(profile) + (sweep_conditions(profile) if sweep else [])
     todo, rows = [], {}
     for condition in every:
-        config = walk_config(profile, condition, checkpoint)
-        key = _key(config, checkpoint_hash if config.checkpoint else None)
-        path = out_dir / f"{condition.stem}.json"
-        if path.is_file():
-            try:
-                stored = read_json(path)
-            except ValueError:
-                stored = {}
-            if stored.get("key") == key and (out_dir / f"{condition.stem}_log.csv.gz").is_file():
-                rows[condition] = stored["summary"]
-                continue
-        todo.append((condition, config, key))
+        config, key = run_key(profile, condition, checkpoint)
+        summary = stored_summary(out_dir, condition.stem, key)
+        if summary is not None:
+            rows[condition] = summary
+        else:
+            todo.append((condition, config, key))
     if todo:
         from replicate.progress import progress_bar
 

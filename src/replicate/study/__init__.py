@@ -1,0 +1,376 @@
+"""The alpha_d study (notebook 07): a profile's platform runs as Ray tasks, on this machine or on
+a cluster, with the results committed under ``figures/<profile>/``.
+
+    python -m replicate.study --profile study [--address ADDRESS] [--workers N] [--limit N]
+
+The study's runs are notebook 06's conditions of the profile (:func:`study_conditions`: the
+primary alpha_d's feet x planners x seeds, and the sweep's alpha_d values x feet x the planners
+with a distance term x seeds; the ``study`` profile: alpha_d in {5, 10, 20, 35, 70, 140} classes
+per metre x {ball, flat, soft} x {cnn, oracle} x 20 seeds plus the baseline x 3 feet x 20 seeds,
+780 walks, each seed on its own platform layout). Every run has notebook 06's key
+(:func:`replicate.sim.experiment.run_key`), so a run is done once: it is reused when
+
+- the committed table ``figures/<profile>/study_runs.csv`` has its key and its footholds table
+  ``figures/<profile>/study_footholds/<stem>.csv.gz`` is there (a study resumes from what is
+  committed, on any machine), or
+- ``data/<profile>/platform/`` holds it (notebook 06's runs, or this study's on this machine).
+
+Every other run is a Ray task (``num_cpus=1``, one BLAS/OpenMP thread) that walks and hands its
+files' bytes back; the driver alone writes, each run once, atomically: the three files of
+notebook 06 under ``data/<profile>/platform/`` (the same bytes as the process pool's), the
+footholds table under ``figures/``, and the table, rewritten after every walk. A task whose
+worker dies is retried (:data:`RETRIES`); an interrupted study resumes from what was written.
+
+Without ``--address`` the study starts a local Ray instance bound to 127.0.0.1
+(:mod:`replicate.study.loopback`) with one worker per core (``--workers``) and no dashboard;
+with it, it joins that cluster. The study's network is committed beside its results
+(``figures/<profile>/network/best.pt``, :func:`study_checkpoint`): adopted from
+``data/<platform_network>/model/best.pt`` when the study starts, so that every run of the study,
+on any machine, walks with the same network. ``make reproduce`` never needs Ray: notebook 07
+only reads what is committed (:func:`collect_study`).
+"""
+
+from __future__ import annotations
+
+import gzip
+import io
+import os
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from replicate.environ import ONE_THREAD
+from replicate.paths import data_dir, figures_dir
+from replicate.sim.experiment import (
+    Condition,
+    RunFiles,
+    conditions,
+    run_key,
+    stored_summary,
+    sweep_conditions,
+    terrain_seed,
+    walk_files,
+    write_run,
+)
+from replicate.sim.metrics import COMMON_DISTANCE, STEP_MEASURES, max_abs_within, step_means
+from replicate.sim.walk import WalkConfig
+from replicate.sim.world import PLATFORM_START
+from replicate.storage import atomic_write, atomic_write_bytes
+
+#: The committed table of a study, one row per run, under ``figures/<profile>/``.
+STUDY_TABLE = "study_runs.csv"
+#: The committed per-step footholds tables, one gzip CSV per run, under ``figures/<profile>/``.
+FOOTHOLDS_DIR = "study_footholds"
+#: How often Ray reruns a walk whose worker died (a system failure, not an error of the walk).
+RETRIES = 3
+#: Columns of a run's summary that time the machine, not the walk: they differ between two runs
+#: of one walk (everything else is the same bytes on one machine).
+TIMING_KEYS = (
+    "planning_ms_median",
+    "network_ms_median",
+    "map_ms_median",
+    "wall_time_s",
+    "real_time_factor",
+)
+#: The footholds table's per-step timing columns [ms] (:data:`TIMING_KEYS`' per-step values).
+TIMING_COLUMNS = ("map_ms", "planning_ms", "network_ms")
+
+
+def study_conditions(profile) -> list[Condition]:
+    """The study's runs: notebook 06's primary conditions and its alpha_d sweep's."""
+    return conditions(profile) + sweep_conditions(profile)
+
+
+def table_path(profile) -> Path:
+    return figures_dir(profile.name) / STUDY_TABLE
+
+
+def footholds_path(profile, stem: str) -> Path:
+    return figures_dir(profile.name) / FOOTHOLDS_DIR / f"{stem}.csv.gz"
+
+
+def runs_dir(profile) -> Path:
+    """``data/<profile>/platform/``: notebook 06's run files of the profile."""
+    return data_dir(profile.name) / "platform"
+
+
+def source_checkpoint(profile) -> Path:
+    """The trained network a study adopts: ``data/<platform_network or profile>/model/best.pt``."""
+    return data_dir(profile.platform_network or profile.name) / "model" / "best.pt"
+
+
+def study_checkpoint(profile, adopt: bool = True) -> Path | None:
+    """The study's network, committed with its results: ``figures/<profile>/network/best.pt``.
+
+    When it is missing and ``adopt``, :func:`source_checkpoint` is copied there. None when there
+    is no network and no planner of the study needs one (the oracle then uses the default class
+    table); ``FileNotFoundError`` when the CNN planner is in the study and there is none."""
+    committed = figures_dir(profile.name) / "network" / "best.pt"
+    if not committed.is_file() and adopt and source_checkpoint(profile).is_file():
+        atomic_write(committed, lambda tmp: shutil.copyfile(source_checkpoint(profile), tmp))
+    if committed.is_file():
+        return committed
+    if "cnn" in {c.planner for c in study_conditions(profile)}:
+        raise FileNotFoundError(
+            f"the study's network {committed} is missing and so is {source_checkpoint(profile)}"
+            f" to adopt: train it first (make reproduce, or PROFILE="
+            f"{profile.platform_network or profile.name})"
+        )
+    return None
+
+
+@dataclass
+class Study:
+    """A study's state: ``rows`` of the runs done (one per run, in condition order), ``todo``
+    (condition, walk configuration, key) of the others, and ``stale``, committed rows whose key
+    no longer matches their condition (made by other code or another network: redone)."""
+
+    profile: Any
+    checkpoint: Path | None
+    rows: dict[str, dict[str, Any]] = field(default_factory=dict)
+    todo: list[tuple[Condition, WalkConfig, str]] = field(default_factory=list)
+    stale: list[str] = field(default_factory=list)
+
+    @property
+    def total(self) -> int:
+        return len(self.rows) + len(self.todo)
+
+    def table(self) -> pd.DataFrame:
+        """The rows done, in condition order (:func:`study_conditions`)."""
+        order = [c.stem for c in study_conditions(self.profile)]
+        return pd.DataFrame([self.rows[s] for s in order if s in self.rows])
+
+
+def read_table(path: Path) -> pd.DataFrame:
+    """A committed study table (empty when there is none); a corrupt one raises, naming it."""
+    if not path.is_file():
+        return pd.DataFrame()
+    try:
+        return pd.read_csv(path, keep_default_na=False, na_values=[""])
+    except (pd.errors.ParserError, UnicodeDecodeError, EOFError) as err:
+        raise ValueError(
+            f"{path} is not a readable study table ({err}); restore it from git"
+        ) from None
+
+
+def _bool(value: Any) -> bool:
+    return str(value).strip().lower() == "true" if isinstance(value, str) else bool(value)
+
+
+def collect_study(profile, adopt: bool = True) -> Study:
+    """What of ``profile``'s study is done, without walking: committed rows whose key matches
+    (and whose footholds table is there), then runs stored under ``data/`` (added to the
+    committed table and footholds); everything else is ``todo``."""
+    checkpoint = study_checkpoint(profile, adopt=adopt)
+    study = Study(profile, checkpoint)
+    committed = read_table(table_path(profile))
+    by_stem = (
+        {str(r["stem"]): r for r in committed.to_dict(orient="records")} if len(committed) else {}
+    )
+    added = False
+    for condition in study_conditions(profile):
+        config, key = run_key(profile, condition, checkpoint)
+        row = by_stem.get(condition.stem)
+        if (
+            row is not None
+            and row.get("key") == key
+            and footholds_path(profile, condition.stem).is_file()
+        ):
+            study.rows[condition.stem] = _typed(row)
+            continue
+        if row is not None:
+            study.stale.append(condition.stem)
+        summary = stored_summary(runs_dir(profile), condition.stem, key)
+        if summary is not None:
+            folder = runs_dir(profile)
+            files = RunFiles(
+                summary,
+                (folder / f"{condition.stem}_log.csv.gz").read_bytes(),
+                (folder / f"{condition.stem}_footholds.csv").read_bytes(),
+            )
+            study.rows[condition.stem] = _commit_footholds(profile, condition, config, key, files)
+            added = True
+            continue
+        study.todo.append((condition, config, key))
+    if added or study.stale:
+        write_table(study)
+    return study
+
+
+def _typed(row: dict[str, Any]) -> dict[str, Any]:
+    """A row read back from the CSV with its flags as booleans."""
+    for flag in ("fell", "stuck", "reached_1m", "crossed"):
+        if flag in row:
+            row[flag] = _bool(row[flag])
+    return row
+
+
+def study_row(
+    profile, condition: Condition, config: WalkConfig, key: str, files: RunFiles
+) -> dict[str, Any]:
+    """A run's row of the study table: its summary (notebook 06's), the alpha_d it walked with
+    and its terrain layout, the max |roll| and |pitch| over the first :data:`COMMON_DISTANCE`,
+    whether it crossed, and the means of its per-step measures on the platform
+    (:func:`~replicate.sim.metrics.step_means`)."""
+    log = pd.read_csv(io.BytesIO(files.log), compression="gzip")
+    footholds = pd.read_csv(io.BytesIO(files.footholds))
+    summary = dict(files.summary)
+    return {
+        "stem": condition.stem,
+        "key": key,
+        **summary,
+        "alpha_d": float(config.alpha_d),
+        "terrain_seed": terrain_seed(profile, condition.seed),
+        "max_abs_roll_deg_1m": max_abs_within(log, "roll"),
+        "max_abs_pitch_deg_1m": max_abs_within(log, "pitch"),
+        "reached_1m": bool(summary["travelled_m"] >= COMMON_DISTANCE),
+        "crossed": bool(summary["travelled_m"] >= profile.platform_distance - 1e-9),
+        **{f"step_{k}": v for k, v in step_means(footholds, PLATFORM_START).items()},
+    }
+
+
+def _commit_footholds(
+    profile, condition: Condition, config: WalkConfig, key: str, files: RunFiles
+) -> dict[str, Any]:
+    atomic_write_bytes(
+        footholds_path(profile, condition.stem), gzip.compress(files.footholds, mtime=0)
+    )
+    return study_row(profile, condition, config, key, files)
+
+
+def write_table(study: Study) -> Path:
+    """The study's table, atomically (the rows done, in condition order)."""
+    path = table_path(study.profile)
+    table = study.table()
+    atomic_write_bytes(path, table.to_csv(index=False).encode())
+    return path
+
+
+def load_footholds(profile, stem: str) -> pd.DataFrame:
+    """A committed run's per-step footholds table."""
+    return pd.read_csv(footholds_path(profile, stem), compression="gzip")
+
+
+def record_run(study: Study, condition: Condition, config: WalkConfig, key: str, files: RunFiles):
+    """The driver's write of one finished walk: notebook 06's three files, the committed
+    footholds table and the table; a run already recorded raises (never written twice)."""
+    if condition.stem in study.rows:
+        raise RuntimeError(f"run {condition.stem} was already recorded: refusing to write it twice")
+    write_run(runs_dir(study.profile), condition.stem, key, config, files)
+    study.rows[condition.stem] = _commit_footholds(study.profile, condition, config, key, files)
+    write_table(study)
+    return study.rows[condition.stem]
+
+
+def connect(address: str | None = None, workers: int | None = None) -> None:
+    """Join the Ray cluster at ``address``, or start a local instance on 127.0.0.1 with
+    ``workers`` CPUs (default: every core) and no dashboard. Every task gets one BLAS/OpenMP
+    thread (:data:`~replicate.environ.ONE_THREAD`)."""
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    import ray
+
+    from replicate.study.loopback import LOOPBACK, bind_to_loopback, is_loopback
+
+    runtime_env = {"env_vars": dict(ONE_THREAD)}
+    if address is None:
+        bind_to_loopback()
+        ray.init(
+            num_cpus=workers or os.cpu_count() or 1,
+            include_dashboard=False,
+            _node_ip_address=LOOPBACK,
+            log_to_driver=False,
+            runtime_env=runtime_env,
+        )
+    else:
+        if is_loopback(address):
+            bind_to_loopback()
+        ray.init(address=address, log_to_driver=False, runtime_env=runtime_env)
+
+
+def walk_on_ray(
+    todo: list[tuple[Condition, WalkConfig, str]],
+    on_done: Callable[[Condition, WalkConfig, str, RunFiles], None],
+    address: str | None = None,
+    workers: int | None = None,
+) -> list[tuple[str, str]]:
+    """Run ``todo``'s walks as Ray tasks and hand each result to ``on_done`` in the driver as it
+    arrives; returns (stem, error) of walks that raised (the others go on)."""
+    import ray
+
+    connect(address, workers)
+    failed = []
+    try:
+        task = ray.remote(num_cpus=1, max_retries=RETRIES)(walk_files)
+        pending = {
+            task.options(name=f"walk:{condition.stem}").remote(config): (condition, config, key)
+            for condition, config, key in todo
+        }
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                condition, config, key = pending.pop(ref)
+                try:
+                    files = ray.get(ref)
+                except ray.exceptions.RayError as err:
+                    failed.append((condition.stem, str(err).splitlines()[0]))
+                    continue
+                on_done(condition, config, key, files)
+    finally:
+        ray.shutdown()
+    return failed
+
+
+def run_study(
+    profile,
+    address: str | None = None,
+    workers: int | None = None,
+    limit: int | None = None,
+    progress: bool = True,
+) -> Study:
+    """Walk every run of ``profile``'s study not done yet (at most ``limit`` this time) on Ray,
+    recording each as it arrives (:func:`record_run`); returns the study. Raises after the
+    others are done if a walk raised, naming it."""
+    from replicate.progress import progress_bar
+
+    study = collect_study(profile)
+    todo = study.todo[:limit] if limit is not None else list(study.todo)
+    if not todo:
+        return study
+    # The slowest walks (soft, then flat feet) first, so that no worker is left alone at the end.
+    todo.sort(key=lambda item: {"soft": 0, "flat": 1}.get(item[0].foot, 2))
+    total = study.total
+    bar = progress_bar(
+        total=len(todo),
+        desc=f"study walks ({len(study.rows)} of {total} done before)",
+        unit="walk",
+        disable=not progress,
+    )
+
+    def on_done(condition, config, key, files) -> None:
+        row = record_run(study, condition, config, key, files)
+        bar.set_postfix_str(
+            f"{len(study.rows)}/{total}; last: {condition.stem} "
+            f"{row['travelled_m']:.2f} m, {row['stop_reason']}",
+            refresh=False,
+        )
+        bar.update()
+
+    try:
+        failed = walk_on_ray(todo, on_done, address=address, workers=workers)
+    finally:
+        bar.close()
+        study.todo = [item for item in study.todo if item[0].stem not in study.rows]
+    if failed:
+        raise RuntimeError(
+            f"{len(failed)} walk(s) of the study raised: "
+            + "; ".join(f"{stem}: {error}" for stem, error in failed)
+        )
+    return study
+
+
+#: The per-step measures of a study row (:func:`study_row`), by their table names.
+STEP_COLUMNS = tuple(f"step_{k}" for k in STEP_MEASURES)

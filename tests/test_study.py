@@ -1,0 +1,274 @@
+"""The alpha_d study on Ray (replicate.study, issue 26): a local instance and a real two-node
+cluster on loopback, a worker killed mid-study, resumption from the committed table, and the
+same walks as the process pool's; the study's statistics against independent references."""
+
+from __future__ import annotations
+
+import gzip
+import io
+import ipaddress
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from replicate.profiles import get_profile
+from replicate.sim.experiment import run_platform
+from replicate.study import (
+    TIMING_COLUMNS,
+    TIMING_KEYS,
+    collect_study,
+    read_table,
+    study_conditions,
+    table_path,
+)
+from replicate.study.__main__ import parse_override
+from replicate.study.analysis import detectable_difference, mean_interval
+from replicate.study.loopback import is_loopback, ray_arguments
+
+#: A tiny study: ball feet, the two planners that need no network, two seeds, no sweep (4 walks
+#: of 0.3 m), as the CLI's overrides and as a profile.
+TINY = {
+    "platform_feet": "ball",
+    "platform_planners": "oracle,baseline",
+    "platform_seeds": 2,
+    "platform_alpha_d_sweep": "",
+}
+TINY_ARGS = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
+
+
+def tiny_profile():
+    return get_profile("smoke", **TINY)
+
+
+def test_ray_start_is_pinned_to_loopback_without_dashboard():
+    args = ray_arguments(["start", "--head", "--port", "6379"])
+    assert "--node-ip-address=127.0.0.1" in args and "--include-dashboard=false" in args
+    assert "--disable-usage-stats" in args
+    joining = ray_arguments(["start", "--address", "127.0.0.1:6379"])
+    assert "--node-ip-address=127.0.0.1" in joining and "--include-dashboard=false" not in joining
+    assert ray_arguments(["stop", "--force"]) == ["stop", "--force"]
+    with pytest.raises(SystemExit, match=r"127\.0\.0\.1"):
+        ray_arguments(["start", "--head", "--node-ip-address=10.0.0.5"])
+    assert is_loopback("127.0.0.1:6379") and is_loopback("localhost")
+    assert not is_loopback("10.1.2.3:6379") and not is_loopback(None)
+
+
+def test_cli_overrides_are_typed_and_named():
+    assert parse_override("platform_seeds=3") == ("platform_seeds", 3)
+    assert parse_override("platform_alpha_d=12.5") == ("platform_alpha_d", 12.5)
+    assert parse_override("platform_terrain_per_run=false") == ("platform_terrain_per_run", False)
+    for bad in ("platform_seeds", "nosuchfield=1", "platform_seeds=two"):
+        with pytest.raises(Exception, match="--set"):
+            parse_override(bad)
+
+
+def test_mean_interval_is_scipys_t_interval():
+    x = np.random.default_rng(0).normal(2.0, 1.5, 20)
+    mean, low, high = mean_interval(x)
+    ref = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
+    assert mean == pytest.approx(x.mean()) and (low, high) == pytest.approx(ref)
+
+
+def test_the_detectable_difference_is_detected_four_times_in_five():
+    """Independent reference: simulated arms of 20 runs whose means differ by the reported
+    detectable difference are told apart by scipy's t test at 5 % about 80 % of the time."""
+    rng = np.random.default_rng(1)
+    sd, n = 1.7, 20
+    table = pd.DataFrame(
+        [
+            {"foot": "ball", "planner": p, "alpha_d": a, "max_abs_roll_deg": v}
+            for p, a in (("cnn", 10.0), ("cnn", 35.0), ("oracle", 35.0), ("baseline", 35.0))
+            for v in rng.normal(3.0, sd, n)
+        ]
+    )
+    row = detectable_difference(table).iloc[0]
+    assert row["runs_per_arm"] == n and row["pooled_sd"] == pytest.approx(sd, rel=0.2)
+    delta = row["detectable_difference"]
+    trials = 4000
+    a = rng.normal(0.0, row["pooled_sd"], (trials, n))
+    b = rng.normal(delta, row["pooled_sd"], (trials, n))
+    power = float((stats.ttest_ind(a, b, axis=1).pvalue < 0.05).mean())
+    assert power == pytest.approx(0.8, abs=0.03)
+
+
+# --- Ray -----------------------------------------------------------------------------------
+
+
+def _ray_processes() -> list[int]:
+    """PIDs of this machine's Ray processes (GCS, raylets, workers, Ray's Python agents)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if cmd.startswith("ray::") or "/ray/" in cmd or "raylet" in cmd or "gcs_server" in cmd:
+            pids.append(int(entry.name))
+    return pids
+
+
+def _listening(pids: list[int]) -> list[str]:
+    """The addresses the processes ``pids`` listen on (TCP, IPv4 and IPv6), from /proc."""
+    inodes = set()
+    for pid in pids:
+        try:
+            for fd in Path(f"/proc/{pid}/fd").iterdir():
+                target = os.readlink(fd)
+                if target.startswith("socket:["):
+                    inodes.add(target[8:-1])
+        except OSError:
+            continue
+    found = []
+    for table, v6 in (("/proc/net/tcp", False), ("/proc/net/tcp6", True)):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] != "0A" or fields[9] not in inodes:  # 0A: LISTEN
+                continue
+            raw = bytes.fromhex(fields[1].split(":")[0])
+            if v6:  # four little-endian 32-bit words
+                raw = b"".join(raw[i : i + 4][::-1] for i in range(0, 16, 4))
+                address = ipaddress.IPv6Address(raw)
+                address = address.ipv4_mapped or address
+            else:
+                address = ipaddress.IPv4Address(raw[::-1])
+            found.append(str(address))
+    return found
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _walk_workers() -> list[int]:
+    return [
+        pid
+        for pid in _ray_processes()
+        if Path(f"/proc/{pid}/cmdline").read_bytes().startswith(b"ray::walk:")
+    ]
+
+
+def _study(root: Path, *args: str) -> subprocess.Popen:
+    env = os.environ | {"REPLICATE_ROOT": str(root), "RAY_USAGE_STATS_ENABLED": "0"}
+    return subprocess.Popen(
+        [sys.executable, "-m", "replicate.study", "--profile", "smoke", *TINY_ARGS, *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def _loopback(*args: str) -> None:
+    env = os.environ | {"RAY_USAGE_STATS_ENABLED": "0"}
+    subprocess.run(
+        [sys.executable, "-m", "replicate.study.loopback", *args],
+        env=env,
+        check=True,
+        capture_output=True,
+        timeout=180,
+    )
+
+
+def _same_walk(a: Path, b: Path, stem: str) -> None:
+    """Two stored runs are the same walk: the log's bytes, the footholds table but for its
+    per-step timings, the summary but for its timings (TIMING_KEYS)."""
+    assert (a / f"{stem}_log.csv.gz").read_bytes() == (b / f"{stem}_log.csv.gz").read_bytes()
+    tables = [
+        pd.read_csv(p / f"{stem}_footholds.csv").drop(columns=list(TIMING_COLUMNS)) for p in (a, b)
+    ]
+    assert tables[0].to_csv(index=False) == tables[1].to_csv(index=False), stem
+    summaries = [json.loads((p / f"{stem}.json").read_text()) for p in (a, b)]
+    assert summaries[0]["key"] == summaries[1]["key"]
+    for s in summaries:
+        for key in TIMING_KEYS:
+            s["summary"].pop(key)
+    assert summaries[0]["summary"] == summaries[1]["summary"], stem
+
+
+def test_a_study_on_a_two_node_loopback_cluster_survives_a_killed_worker(tmp_path, monkeypatch):
+    """Issue 26's Done-when: a local instance walks one run (nothing it starts listens beyond
+    127.0.0.1); a real two-node cluster (``ray start --head`` and ``ray start --address``, both
+    on 127.0.0.1) walks the rest through ``--address`` while one walk's worker is SIGKILLed; the
+    study completes with every run once, resumes from the committed table alone on a new
+    machine, and its walks are the process pool's (the same bytes, timings aside)."""
+    root = tmp_path / "study"
+    profile = tiny_profile()
+    stems = [c.stem for c in study_conditions(profile)]
+    assert len(stems) == 4
+
+    # 1. A local Ray instance (no --address), one walk; every server it starts is on loopback.
+    driver = _study(root, "--limit", "1", "--workers", "1", "--no-progress")
+    addresses = set()
+    while driver.poll() is None:
+        addresses |= set(_listening(_ray_processes()))
+        time.sleep(0.5)
+    output = driver.stdout.read()
+    assert driver.returncode == 0, output
+    assert addresses and all(ipaddress.ip_address(a).is_loopback for a in addresses), addresses
+    assert "1 of 4 walks done" in output, output
+
+    # 2. Two nodes of one cluster on loopback; the study joins it, one walk's worker is killed.
+    port = _free_port()
+    try:
+        _loopback("start", "--head", "--port", str(port), "--num-cpus", "1")
+        _loopback("start", "--address", f"127.0.0.1:{port}", "--num-cpus", "1")
+        cluster = set(_listening(_ray_processes()))
+        assert all(ipaddress.ip_address(a).is_loopback for a in cluster), cluster
+        driver = _study(root, "--address", f"127.0.0.1:{port}", "--no-progress")
+        killed = None
+        deadline = time.monotonic() + 900
+        while driver.poll() is None and time.monotonic() < deadline:
+            if killed is None and (workers := _walk_workers()):
+                killed = workers[0]
+                os.kill(killed, signal.SIGKILL)
+            time.sleep(0.2)
+        output = driver.communicate(timeout=60)[0]
+    finally:
+        _loopback("stop", "--force")
+    assert killed is not None, "no walk's worker was seen to kill"
+    assert driver.returncode == 0, output
+    assert "4 of 4 walks done" in output, output
+
+    table = read_table(root / "figures" / "smoke" / "study_runs.csv")
+    assert sorted(table["stem"]) == sorted(stems)  # every run once
+    platform = root / "data" / "smoke" / "platform"
+    assert sorted(p.stem for p in platform.glob("*.json")) == sorted(stems)
+    for stem in stems:
+        committed = root / "figures" / "smoke" / "study_footholds" / f"{stem}.csv.gz"
+        assert (
+            gzip.decompress(committed.read_bytes())
+            == (platform / f"{stem}_footholds.csv").read_bytes()
+        )
+
+    # 3. A new machine with only what is committed: nothing left to walk.
+    fresh = tmp_path / "fresh"
+    (fresh / "figures").mkdir(parents=True)
+    subprocess.run(
+        ["cp", "-r", str(root / "figures" / "smoke"), str(fresh / "figures")], check=True
+    )
+    monkeypatch.setenv("REPLICATE_ROOT", str(fresh))
+    again = collect_study(profile)
+    assert not again.todo and not again.stale and len(again.rows) == 4
+    assert again.table().to_csv(index=False) == table_path(profile).read_text()
+
+    # 4. The process pool's walks of the same conditions are the same walks.
+    pool = tmp_path / "pool"
+    run_platform(profile, None, pool, workers=2, progress=False)
+    for stem in stems:
+        _same_walk(platform, pool, stem)
+    rows = pd.read_csv(io.StringIO(table_path(profile).read_text()))
+    assert set(rows["key"]) == {json.loads((pool / f"{s}.json").read_text())["key"] for s in stems}
