@@ -9,7 +9,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PROFILE ?= default
 
-.PHONY: reproduce test test-avx2 lint bench lab lock clean-venv
+.PHONY: reproduce study test test-avx2 lint bench lab lock clean-venv
 
 # The stamp is written only when the install finished: a .venv without it (an install that failed
 # or was interrupted), or whose python is not $(PYTHON_NEEDED), is removed and created again.
@@ -29,6 +29,12 @@ $(STAMP): pyproject.toml requirements.lock
 ## Run the whole notebook chain with papermill at $(PROFILE) (default: `default`).
 reproduce: $(STAMP)
 	$(BIN)/python -m replicate.pipeline --profile $(PROFILE)
+
+## The alpha_d study (780 walks, hours): its walks on Ray, on a local instance bound to 127.0.0.1,
+## or on the cluster at ADDRESS=host:port; resumable. Then notebook 07 draws what is committed.
+study: $(STAMP)
+	$(BIN)/python -m replicate.study --profile study $(if $(ADDRESS),--address $(ADDRESS))
+	$(BIN)/python -m replicate.pipeline --profile default --only 07
 
 ## ruff, then pytest (includes a smoke-profile papermill run).
 test: $(STAMP) lint

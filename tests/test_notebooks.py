@@ -124,7 +124,7 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
             assert path.read_bytes() == (again / "figures" / "smoke" / path.name).read_bytes()
 
 
-def test_notebooks_02_to_06_smoke_run_build_train_evaluate_and_walk(tmp_path, monkeypatch):
+def test_notebooks_02_to_07_smoke_run_build_train_evaluate_walk_and_study(tmp_path, monkeypatch):
     root = _copy_project(tmp_path)
     # The kernels capture their processes' output (the platform workers' PyBullet banners), as
     # under `make reproduce`; ipykernel does not when it sees pytest's variable.
@@ -188,6 +188,13 @@ def test_notebooks_02_to_06_smoke_run_build_train_evaluate_and_walk(tmp_path, mo
         "platform_alpha_d_tradeoff.png",
     ):
         assert (figures / name).stat().st_size > 10_000
+    # Notebook 07 draws the smoke chain's own runs as a tiny study: notebook 06's, reused by key
+    # (no Ray, no walk), committed as a table of one row per run beside their footholds tables.
+    study = json.loads((figures / "07_alpha_d_study.json").read_text())["study"]
+    assert study["profile"] == "smoke" and study["walks"] == study["walks_planned"] == 9
+    assert study["stale"] == 0 and (figures / "alpha_d_study.png").stat().st_size > 10_000
+    assert len(list((figures / "study_footholds").glob("*.csv.gz"))) == 9
+    assert {(r["foot"], r["planner"]) for r in study["summary"]} == conditions
     # results.md reports only keys that results.json holds (01 runs in its own test).
     run_pipeline("smoke", only=["01"], root=root, progress=False)
     merged = json.loads((figures / "results.json").read_text())

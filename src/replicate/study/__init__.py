@@ -23,10 +23,10 @@ worker dies is retried (:data:`RETRIES`); an interrupted study resumes from what
 
 Without ``--address`` the study starts a local Ray instance bound to 127.0.0.1
 (:mod:`replicate.study.loopback`) with one worker per core (``--workers``) and no dashboard;
-with it, it joins that cluster. The study's network is committed beside its results
-(``figures/<profile>/network/best.pt``, :func:`study_checkpoint`): adopted from
-``data/<platform_network>/model/best.pt`` when the study starts, so that every run of the study,
-on any machine, walks with the same network. ``make reproduce`` never needs Ray: notebook 07
+with it, it joins that cluster. The ``study`` profile's network is committed beside its results
+(``figures/study/network/best.pt``, :func:`study_checkpoint`): adopted from
+``data/default/model/best.pt`` when the study first starts, so that every run of the study, on
+any machine, walks with the same network. ``make reproduce`` never needs Ray: notebook 07
 only reads what is committed (:func:`collect_study`).
 """
 
@@ -104,21 +104,28 @@ def source_checkpoint(profile) -> Path:
 
 
 def study_checkpoint(profile, adopt: bool = True) -> Path | None:
-    """The study's network, committed with its results: ``figures/<profile>/network/best.pt``.
-
-    When it is missing and ``adopt``, :func:`source_checkpoint` is copied there. None when there
-    is no network and no planner of the study needs one (the oracle then uses the default class
-    table); ``FileNotFoundError`` when the CNN planner is in the study and there is none."""
-    committed = figures_dir(profile.name) / "network" / "best.pt"
-    if not committed.is_file() and adopt and source_checkpoint(profile).is_file():
-        atomic_write(committed, lambda tmp: shutil.copyfile(source_checkpoint(profile), tmp))
-    if committed.is_file():
-        return committed
+    """The study's network. A study of another profile's network (``platform_network``, the
+    ``study`` profile's ``default``) commits it with its results,
+    ``figures/<profile>/network/best.pt``, copied from :func:`source_checkpoint` when it is
+    missing and ``adopt``; a profile's own runs (``platform_network`` empty: the smoke chain's
+    tiny study) use its own ``data/<profile>/model/best.pt``. None when there is none and no
+    planner of the study needs one (the oracle then uses the default class table);
+    ``FileNotFoundError`` when the CNN planner is in the study and there is none."""
+    source = source_checkpoint(profile)
+    if profile.platform_network:
+        network = figures_dir(profile.name) / "network" / "best.pt"
+        if not network.is_file() and adopt and source.is_file():
+            atomic_write(network, lambda tmp: shutil.copyfile(source, tmp))
+    else:
+        network = source
+    if network.is_file():
+        return network
     if "cnn" in {c.planner for c in study_conditions(profile)}:
         raise FileNotFoundError(
-            f"the study's network {committed} is missing and so is {source_checkpoint(profile)}"
-            f" to adopt: train it first (make reproduce, or PROFILE="
-            f"{profile.platform_network or profile.name})"
+            f"the study's network {network} is missing"
+            + (f" and so is {source} to adopt" if network != source else "")
+            + f": train it first (make reproduce PROFILE={profile.platform_network or profile.name}"
+            + ")"
         )
     return None
 
