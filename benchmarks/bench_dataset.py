@@ -3,7 +3,7 @@
 Prints the median rate of building default-profile training shards with 1 worker (the reference)
 and with 2 workers (this machine's cores), their ratio, and the time the paper-scale dataset
 (13 feet x 20,000 maps + 12 x 2,000 unseen) would take at the 2-worker rate. Target: >= 290
-labelled maps per second on 2 cores (the paper-scale dataset in <= 15 minutes).
+labelled maps per second on 2 cores (the paper-scale dataset, 284,000 maps, in about 16 minutes).
 
     python benchmarks/bench_dataset.py [--repeats 3]
 """

@@ -37,6 +37,18 @@ def test_eq13_on_a_hand_computed_example():
     assert m.miou == pytest.approx((1 + 1 / 2 + 1 / 2 + 0) / 4)
 
 
+def test_the_border_share_is_the_squared_error_where_one_side_is_infeasible():
+    """Issue 27's metric, against the cells themselves: class 3 of 4 is the infeasible one."""
+    rng = np.random.default_rng(4)
+    true, pred = rng.integers(0, 4, (2, 6, 40, 40))
+    squared = (true - pred) ** 2
+    border = (true == 3) != (pred == 3)
+    m = metrics_from_confusion(confusion_matrix(true, pred, 4))
+    assert m.border_error_share == pytest.approx(squared[border].sum() / squared.sum())
+    only_feasible = confusion_matrix(np.array([0, 1, 2]), np.array([1, 2, 0]), 4)
+    assert metrics_from_confusion(only_feasible).border_error_share == 0.0
+
+
 def test_metrics_reproduce_the_released_models_numbers():
     cm = np.loadtxt(reference_file(CONFUSION, ROOT), delimiter=",")
     m = metrics_from_confusion(cm)

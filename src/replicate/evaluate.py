@@ -55,6 +55,9 @@ class ClassMetrics:
     infeasible_recall: float  # truly infeasible cells predicted infeasible
     infeasible_precision: float  # cells predicted infeasible that truly are
     infeasible_as_cheap: float  # truly infeasible cells predicted in the 4 cheapest classes
+    # share of the squared error (eq. 13's sum) on cells where one of truth and prediction is the
+    # infeasible class and the other is not: the feasibility border's share of the RMSE
+    border_error_share: float
 
     def as_dict(self) -> dict[str, float]:
         return {
@@ -67,6 +70,7 @@ class ClassMetrics:
             "infeasible_recall": self.infeasible_recall,
             "infeasible_precision": self.infeasible_precision,
             "infeasible_as_cheap": self.infeasible_as_cheap,
+            "border_error_share": self.border_error_share,
         }
 
 
@@ -85,8 +89,9 @@ def _ratio(num: float, den: float) -> float:
 
 
 def metrics_from_confusion(cm: np.ndarray) -> ClassMetrics:
-    """Accuracy, within-one, mean IoU (classes present in truth or prediction), RMSE, and the
-    same split by the truth's feasibility (the last class is the infeasible one).
+    """Accuracy, within-one, mean IoU (classes present in truth or prediction), RMSE, the same
+    split by the truth's feasibility (the last class is the infeasible one), and the share of the
+    squared error at the feasibility border (an infeasible cell called feasible or the reverse).
 
     The RMSE is eq. 13 when every map has the same number of cells (ours and the paper's: 1,600).
     """
@@ -109,6 +114,9 @@ def metrics_from_confusion(cm: np.ndarray) -> ClassMetrics:
         infeasible_recall=_ratio(cm[last, last], cm[last].sum()),
         infeasible_precision=_ratio(cm[last, last], cm[:, last].sum()),
         infeasible_as_cheap=_ratio(cm[last, : min(CHEAP_CLASSES, last)].sum(), cm[last].sum()),
+        border_error_share=_ratio(
+            (cm * (i - j) ** 2)[(i == last) != (j == last)].sum(), (cm * (i - j) ** 2).sum()
+        ),
     )
 
 

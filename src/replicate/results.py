@@ -80,9 +80,11 @@ def _ci(row: dict[str, Any], key: str, digits: int = 2) -> str:
 
 
 def _split(m: dict[str, float]) -> str:
+    border = m.get("border_error_share")  # results before issue 27 lack it
     return (
         f"{m['feasible_accuracy']:.3f}, {m['feasible_rmse']:.2f}; {m['infeasible_recall']:.3f}, "
         f"{m['infeasible_precision']:.3f}, {m['infeasible_as_cheap']:.3f}"
+        + (f"; border {border:.0%} of the squared error" if border is not None else "")
     )
 
 
@@ -128,6 +130,39 @@ def _tradeoff(rows: list[dict[str, Any]]) -> str:
             )
         )
     return "; ".join(out)
+
+
+#: What :func:`_row_epochs` reads: the steps, the profile they ran with, the training rows.
+EPOCH_KEYS = (
+    "04_training.training.steps_run",
+    "04_training.metadata.profile",
+    "02_dataset_synthesis.dataset.rows.train",
+)
+
+
+def _row_epochs(steps: int, profile: dict[str, Any], rows: int) -> float:
+    """Epochs over the training rows (a patch with one foot, the paper's unit): the rows the
+    steps covered (patches per batch x feet per patch each) over the dataset's rows."""
+    return steps * profile["patches_per_batch"] * profile["feet_per_patch"] / rows
+
+
+def _study(study: dict[str, Any]) -> str:
+    """Notebook 07's study: walks committed of those planned, and per foot the smallest
+    difference in mean max |roll| it detects at 80 % power."""
+    out = f"{study['walks']} of {study['walks_planned']} walks"
+    detectable = [
+        r for r in study["detectable_max_abs_roll_deg"] if r["detectable_difference"] is not None
+    ]
+    if not detectable:
+        return out + "; too few runs per arm for a detectable difference"
+    return (
+        out
+        + "; detectable difference in mean max |roll| at 80 % power: "
+        + ", ".join(
+            f"{r['foot']} {r['detectable_difference']:.2f} deg ({r['runs_per_arm']} runs per arm)"
+            for r in detectable
+        )
+    )
 
 
 def _pitch_roll(row: dict[str, Any]) -> str:
@@ -182,13 +217,10 @@ ROWS: tuple[Row, ...] = (
         "same architecture",
     ),
     Row(
-        "Training (Fig. 7): optimiser steps, epochs, best validation accuracy",
-        (
-            "04_training.training.steps_run",
-            "04_training.training.epochs_run",
-            "04_training.training.best_val_accuracy",
-        ),
-        lambda s, e, a: f"{s:,} steps ({e} epochs), {a:.3f}",
+        "Training (Fig. 7): optimiser steps, epochs over the rows (patch x foot), best "
+        "validation accuracy",
+        (*EPOCH_KEYS, "04_training.training.best_val_accuracy"),
+        lambda s, p, rows, a: f"{s:,} steps ({_row_epochs(s, p, rows):.2f} epochs), {a:.3f}",
         PAPER["training"],
         "CPU budget of the default profile (docs/deviations.md)",
     ),
@@ -206,7 +238,8 @@ ROWS: tuple[Row, ...] = (
     ),
     Row(
         "Test set by the truth: feasible-cell accuracy and RMSE; infeasible recall, precision, "
-        "share predicted in the 4 cheapest classes",
+        "share predicted in the 4 cheapest classes; the feasibility border's share of the squared "
+        "error",
         (
             "05_rmse_heatmap.network.test",
             "05_rmse_heatmap.network.released_reweighted",
@@ -224,7 +257,8 @@ ROWS: tuple[Row, ...] = (
         ("05_rmse_heatmap.network.worst_trained_rmse", "05_rmse_heatmap.network.worst_unseen_rmse"),
         lambda t, u: f"{t:.3f} trained, {u:.3f} unseen",
         PAPER["fig8"],
-        "unseen feet are as good as trained ones; the level is set by the training budget",
+        "unseen feet are as good as trained ones; twice the steps lower it, more do not "
+        "(learning_curve.md: the dataset's size limits it there)",
     ),
     Row(
         "Inference latency, batch 1 (one 40 x 40 map)",
@@ -313,6 +347,13 @@ ROWS: tuple[Row, ...] = (
         _tradeoff,
         "not plotted (Sec. III names the trade-off)",
         "alpha_d in classes per metre; fewer seeds per point (platform_sweep_seeds)",
+    ),
+    Row(
+        "alpha_d study (notebook 07): walks committed, smallest detectable difference",
+        ("07_alpha_d_study.study",),
+        _study,
+        "not measured (Sec. III names the trade-off)",
+        "alpha_d 5-140 classes/m x 3 feet x CNN, oracle; baseline; 20 seeds per arm",
     ),
     Row(
         "Speed, ours (CNN) vs baseline, ball feet [m/s]",
@@ -501,10 +542,10 @@ def render_readme_summary(results: dict[str, Any]) -> str:
             PAPER["parameters"],
         ],
         [
-            "training: epochs over the training patches (all their feet)",
+            "training: epochs over the training rows (a patch with one foot)",
             *_cells(
                 lambda: [
-                    f"{get('04_training.training.epochs_run')} over "
+                    f"{_row_epochs(*(get(k) for k in EPOCH_KEYS)):.2f} over "
                     f"{get('02_dataset_synthesis.dataset.rows.train'):,} "
                     f"(on {get('04_training.training.device')})"
                 ],

@@ -12,9 +12,10 @@ the end of the budget (``lr_schedule="cosine"``), or stays constant (``"constant
 ``train_minutes`` > 0 is a safety net only: it stops a run that is too slow and says so loudly.
 
 Batches are grouped by patch: ``patches_per_batch`` patches, each with ``feet_per_patch`` of its
-feet (all 13 by default), so the foot-independent encoder runs once per patch
-(:meth:`replicate.model.FootholdNet.forward_grouped`). The ``paper`` profile takes one foot per
-patch and 8 patches, Table II's batch of 8. ``channels_last`` and bf16 autocast (only on a CPU
+feet, so the foot-independent encoder runs once per patch
+(:meth:`replicate.model.FootholdNet.forward_grouped`). The ``default`` profile takes 32 patches
+with one foot each (the ablation's best per second), the ``paper`` profile 8 patches with one
+foot each, Table II's batch of 8. ``channels_last`` and bf16 autocast (only on a CPU
 with native bf16 instructions, :func:`native_bf16`) are speed options.
 
 Validation: every ``validation_every`` steps (and at the end) on a fixed subset of

@@ -266,7 +266,7 @@ class WalkResult:
     fell: bool
     stuck: bool
     stop_reason: str
-    max_abs_roll_deg: float  # after the paper's moving average over travelled distance
+    max_abs_roll_deg: float  # after a 0.1 m moving average over travelled distance (metrics)
     max_abs_pitch_deg: float
     max_abs_roll_deg_raw: float
     max_abs_pitch_deg_raw: float

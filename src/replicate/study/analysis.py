@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy import optimize, stats
 
 #: (column of the study table, label) of each measure with an interval.
 MEASURES = (
@@ -89,14 +89,13 @@ def detectable_difference(
     alpha: float = 0.05,
 ) -> pd.DataFrame:
     """Per foot: the smallest difference in the mean of ``measure`` between two arms of the
-    study (a planner at one alpha_d, or the baseline) that a two-sided t test at level ``alpha``
-    detects with probability ``power``, from the measured spread.
+    study (a planner at one alpha_d, or the baseline) that a two-sided two-sample t test at level
+    ``alpha`` detects with probability ``power``, from the measured spread.
 
     The spread is the pooled within-arm standard deviation over the foot's arms (every arm's
-    deviations from its own mean); an arm has ``n`` runs (the median arm size), and the
-    difference is ``(t_{1-alpha/2, df} + t_{power, df}) * s * sqrt(2 / n)`` with
-    ``df = 2 (n - 1)``: the normal-approximation formula with t quantiles (exact enough for
-    n >= 10; it slightly understates the difference below that)."""
+    deviations from its own mean); an arm has ``n`` runs (the median arm size). The difference is
+    exact for normal runs with that spread: the root of the noncentral t power
+    (:func:`t_test_power`, ``df = 2 (n - 1)``) at ``power``."""
     rows = []
     for foot, runs in table.groupby("foot"):
         arms = runs.groupby(["planner", runs["alpha_d"].where(runs["planner"] != "baseline", -1)])
@@ -116,18 +115,28 @@ def detectable_difference(
             )
             continue
         sd = math.sqrt(float(squares.sum()) / dof)
-        df = 2 * (n - 1)
-        factor = stats.t.ppf(1 - alpha / 2, df) + stats.t.ppf(power, df)
+        scale = sd * math.sqrt(2 / n)
+        upper = 2 * (stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(power)) * scale
+        difference = optimize.brentq(
+            lambda d, s=scale, df=2 * (n - 1): t_test_power(d / s, df, alpha) - power, 0.0, upper
+        )
         rows.append(
             {
                 "foot": foot,
                 "measure": measure,
                 "runs_per_arm": n,
                 "pooled_sd": sd,
-                "detectable_difference": float(factor * sd * math.sqrt(2 / n)),
+                "detectable_difference": float(difference),
             }
         )
     return pd.DataFrame(rows)
+
+
+def t_test_power(effect: float, df: int, alpha: float = 0.05) -> float:
+    """Power of the two-sided t test at level ``alpha`` with ``df`` degrees of freedom when the
+    true difference is ``effect`` standard errors (the noncentral t distribution)."""
+    critical = stats.t.ppf(1 - alpha / 2, df)
+    return float(stats.nct.sf(critical, df, effect) + stats.nct.cdf(-critical, df, effect))
 
 
 def against_baseline(table: pd.DataFrame, measure: str = "max_abs_roll_deg") -> pd.DataFrame:
