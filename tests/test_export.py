@@ -224,3 +224,26 @@ def test_without_onnx_runtime_the_default_falls_back_to_torchscript_naming_why(
     )
     with pytest.warns(RuntimeWarning, match=r"differ from the eager network's by 1\.0e-03"):
         assert CnnPlanner.from_checkpoint(best).backend == "torchscript"
+
+
+def test_a_network_without_its_training_state_plans_the_same(tmp_path):
+    """replicate.checkpoint.save_network (the study's committed network): the optimiser, the
+    schedule and the generator state dropped, the weights, class table and calibration kept."""
+    import torch
+
+    from replicate.checkpoint import TRAINING_STATE, load_checkpoint, save_checkpoint, save_network
+
+    cnn = _planner()
+    best = _checkpoint(tmp_path / "best.pt", cnn)
+    payload = load_checkpoint(best)
+    optimiser = torch.optim.AdamW(cnn.eager.parameters())
+    payload |= {"optimizer": optimiser.state_dict(), "scheduler": {"step": 3}, "rng": torch.ones(4)}
+    save_checkpoint(best, payload)
+    network = save_network(best, tmp_path / "network" / "best.pt")
+    kept = load_checkpoint(network)
+    assert not set(TRAINING_STATE) & set(kept) and kept["model_sha256"] == payload["model_sha256"]
+    maps, _ = _random_inputs()
+    a = CnnPlanner.from_checkpoint(best, backend="eager")
+    b = CnnPlanner.from_checkpoint(network, backend="eager")
+    feet = [SOFT] * len(maps)
+    np.testing.assert_array_equal(a.cost_maps(maps, feet), b.cost_maps(maps, feet))

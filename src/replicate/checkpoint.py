@@ -61,6 +61,18 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> Path:
     return atomic_write_bytes(path, buffer.getvalue())
 
 
+#: What only resuming the training needs: dropped from a network that is handed on to planners.
+TRAINING_STATE = ("optimizer", "scheduler", "rng")
+
+
+def save_network(checkpoint: str | Path, path: Path) -> Path:
+    """``checkpoint`` without its :data:`TRAINING_STATE`, written atomically to ``path``: the
+    same network, class table and calibration for every planner, at a third of the size (the
+    study commits its network this way, ``replicate.study``)."""
+    payload = load_checkpoint(checkpoint)
+    return save_checkpoint(path, {k: v for k, v in payload.items() if k not in TRAINING_STATE})
+
+
 def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dict[str, Any]:
     """Read a checkpoint with ``weights_only=True``; a truncated or foreign file raises
     :class:`CheckpointError` (never executes pickled code)."""

@@ -35,7 +35,6 @@ from __future__ import annotations
 import gzip
 import io
 import os
-import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +42,7 @@ from typing import Any
 
 import pandas as pd
 
+from replicate.checkpoint import save_network
 from replicate.environ import ONE_THREAD
 from replicate.paths import data_dir, figures_dir
 from replicate.sim.experiment import (
@@ -59,7 +59,7 @@ from replicate.sim.experiment import (
 from replicate.sim.metrics import COMMON_DISTANCE, STEP_MEASURES, max_abs_within, step_means
 from replicate.sim.walk import WalkConfig
 from replicate.sim.world import PLATFORM_START
-from replicate.storage import atomic_write, atomic_write_bytes
+from replicate.storage import atomic_write_bytes
 
 #: The committed table of a study, one row per run, under ``figures/<profile>/``.
 STUDY_TABLE = "study_runs.csv"
@@ -106,8 +106,9 @@ def source_checkpoint(profile) -> Path:
 def study_checkpoint(profile, adopt: bool = True) -> Path | None:
     """The study's network. A study of another profile's network (``platform_network``, the
     ``study`` profile's ``default``) commits it with its results,
-    ``figures/<profile>/network/best.pt``, copied from :func:`source_checkpoint` when it is
-    missing and ``adopt``; a profile's own runs (``platform_network`` empty: the smoke chain's
+    ``figures/<profile>/network/best.pt``, written from :func:`source_checkpoint` without its
+    training state (:func:`~replicate.checkpoint.save_network`) when it is missing and
+    ``adopt``; a profile's own runs (``platform_network`` empty: the smoke chain's
     tiny study) use its own ``data/<profile>/model/best.pt``. None when there is none and no
     planner of the study needs one (the oracle then uses the default class table);
     ``FileNotFoundError`` when the CNN planner is in the study and there is none."""
@@ -115,7 +116,7 @@ def study_checkpoint(profile, adopt: bool = True) -> Path | None:
     if profile.platform_network:
         network = figures_dir(profile.name) / "network" / "best.pt"
         if not network.is_file() and adopt and source.is_file():
-            atomic_write(network, lambda tmp: shutil.copyfile(source, tmp))
+            save_network(source, network)
     else:
         network = source
     if network.is_file():
