@@ -116,6 +116,43 @@ def _differences(row: dict[str, Any]) -> str:
     )
 
 
+#: The per-step measures README and results.md compare (notebook 06's ``platform.steps``), with
+#: their units and how many digits.
+STEP_REPORT = (
+    ("j_e_touchdown", "J_e at touchdown [levels]", 2),
+    ("slip_m", "stance slip [cm]", 2),
+    ("tilt_residual_deg", "tilt residual [deg]", 2),
+    ("moved_share", "footholds moved > 3 cm", 2),
+)
+
+
+def _step(rows: list[dict[str, Any]], foot: str, planner: str, measure: str) -> str:
+    """``planner`` minus the baseline for ``foot`` in ``measure`` with its 95 % interval
+    (slips in cm)."""
+    scale = 100.0 if measure == "slip_m" else 1.0
+    for row in rows:
+        if (row["foot"], row["planner"], row["measure"]) == (foot, planner, measure):
+            digits = dict((m, d) for m, _, d in STEP_REPORT)[measure]
+            low, high = row["low"], row["high"]
+            return _with_interval(
+                row["difference"] * scale,
+                (None if low is None else low * scale, None if high is None else high * scale),
+                f"+.{digits}f",
+            )
+    raise KeyError(f"platform.steps foot={foot}&planner={planner}&measure={measure}")
+
+
+def _steps(rows: list[dict[str, Any]], foot: str) -> str:
+    """Every :data:`STEP_REPORT` measure of ``foot``, for the planners the run had."""
+    planners = [p for p in ("cnn", "oracle") if any(r["planner"] == p for r in rows)]
+    names = {"cnn": "CNN", "oracle": "oracle"}
+    return "; ".join(
+        f"{label.split(' [')[0]} "
+        + ", ".join(f"{names[p]} {_step(rows, foot, p, m)}" for p in planners)
+        for m, label, _ in STEP_REPORT
+    )
+
+
 def _tradeoff(rows: list[dict[str, Any]]) -> str:
     cnn = sorted((r for r in rows if r["planner"] == "cnn"), key=lambda r: r["alpha_d"])
     out = []
@@ -330,6 +367,17 @@ ROWS: tuple[Row, ...] = (
         lambda o, b: f"ours: {_pitch_roll(o)}; baseline: {_pitch_roll(b)}",
         "not in the paper",
         "",
+    ),
+    *(
+        Row(
+            f"{foot.capitalize()} feet, per step on the platform, minus the baseline: J_e at "
+            "touchdown [levels], slip [cm], tilt residual [deg], share moved > 3 cm",
+            ("06_platform_runs.platform.steps",),
+            lambda rows, f=foot: _steps(rows, f),
+            "not measured",
+            "mean over runs of each run's mean over its steps; 95 % Welch interval over runs",
+        )
+        for foot in ("ball", "soft", "flat")
     ),
     Row(
         "Platform density: nominal footholds a class above flat ground for some foot",
@@ -702,6 +750,33 @@ def render_readme_summary(results: dict[str, Any]) -> str:
                 else "not in the paper",
             ]
             for foot in _FEET
+        ],
+    )
+
+    lines += [
+        "",
+        "Per step, what a foot-aware planner is for (notebook 06's mechanism): ours (CNN) and the "
+        "oracle minus the baseline, mean over runs of each run's mean over its steps on the "
+        "platform, 95 % Welch interval (negative: lower cost, less slip, a base closer to what "
+        "the feet predict, fewer moves):",
+        "",
+    ]
+    lines += _table(
+        ["feet", "planner", *(label for _, label, _ in STEP_REPORT)],
+        [
+            [
+                foot,
+                label,
+                *_cells(
+                    lambda f=foot, p=planner: [
+                        _step(get("06_platform_runs.platform.steps"), f, p, m)
+                        for m, _, _ in STEP_REPORT
+                    ],
+                    len(STEP_REPORT),
+                ),
+            ]
+            for foot in _FEET
+            for planner, label in (("cnn", "ours (CNN)"), ("oracle", "exact oracle"))
         ],
     )
 

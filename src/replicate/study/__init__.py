@@ -345,11 +345,14 @@ def run_study(
     from replicate.progress import progress_bar
 
     study = collect_study(profile)
-    todo = study.todo[:limit] if limit is not None else list(study.todo)
+    # Seed by seed, so that a study stopped early (or committed partway) has the same seeds in
+    # every arm; within a seed the slowest walks (soft, then flat feet) first.
+    todo = sorted(
+        study.todo, key=lambda item: (item[0].seed, {"soft": 0, "flat": 1}.get(item[0].foot, 2))
+    )
+    todo = todo[:limit] if limit is not None else todo
     if not todo:
         return study
-    # The slowest walks (soft, then flat feet) first, so that no worker is left alone at the end.
-    todo.sort(key=lambda item: {"soft": 0, "flat": 1}.get(item[0].foot, 2))
     total = study.total
     bar = progress_bar(
         total=len(todo),
