@@ -228,6 +228,26 @@ def test_readme_numbers_are_the_committed_results():
     assert readme_block(readme) == render_readme_summary(results)
 
 
+def test_readme_prose_on_the_networks_errors_is_the_committed_confusion_matrix():
+    """README's "about two thirds of the squared test error is at the feasibility border" and
+    "9 % for the released model", against the committed confusion matrices (issue 27's metric;
+    results.json records it from notebook 05's next run)."""
+    import numpy as np
+    import pandas as pd
+
+    from replicate.evaluate import metrics_from_confusion
+
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert "About two thirds of the squared test error is at the feasibility border" in readme
+    ours = pd.read_csv(ROOT / "figures" / "default" / "confusion_test.csv", index_col=0)
+    assert 0.60 <= metrics_from_confusion(ours.to_numpy()).border_error_share <= 0.72
+    released = np.loadtxt(
+        reference_file("released_model_test_confusion_matrix.csv", ROOT), delimiter=","
+    )
+    share = metrics_from_confusion(released).border_error_share
+    assert f"{share * 100:.0f} % for the released" in readme
+
+
 def test_reference_files_are_in_the_repository_and_a_missing_one_is_named(tmp_path, monkeypatch):
     monkeypatch.delenv("REPLICATE_REFERENCE", raising=False)
     assert reference_dir(ROOT) == ROOT / "reference"
