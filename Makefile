@@ -31,11 +31,12 @@ reproduce: $(STAMP)
 	$(BIN)/python -m replicate.pipeline --profile $(PROFILE)
 
 ## The alpha_d study (780 walks, hours): its walks on Ray, on a local instance bound to 127.0.0.1,
-## or on the cluster at ADDRESS=host:port; resumable. Then notebook 07 draws what is committed
-## (--force: its inputs are the committed table, which the pipeline's key does not cover).
+## or on the cluster at ADDRESS=host:port; resumable. Then notebook 07 draws what is committed into
+## figures/study/ (--force: its input is the committed table, which the pipeline's key does not
+## cover); `make reproduce` draws it again into figures/default/ with the rest of the chain.
 study: $(STAMP)
 	$(BIN)/python -m replicate.study --profile study $(if $(ADDRESS),--address $(ADDRESS))
-	$(BIN)/python -m replicate.pipeline --profile default --only 07 --force
+	$(BIN)/python -m replicate.pipeline --profile study --only 07 --force
 
 ## ruff, then pytest (includes a smoke-profile papermill run).
 test: $(STAMP) lint

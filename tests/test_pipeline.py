@@ -235,9 +235,6 @@ def test_provenance_problems_name_sections_of_other_code_or_profiles():
     ]
 
 
-@pytest.mark.xfail(
-    strict=False, reason="committed results predate provenance; regenerated at the end of the wave"
-)
 def test_committed_results_come_from_one_run():
     """Every section of the committed ``figures/default/results.json`` has one code hash and one
     profile: the numbers of one ``make reproduce``."""

@@ -153,6 +153,14 @@ def _steps(rows: list[dict[str, Any]], foot: str) -> str:
     )
 
 
+def _oracle_differences(rows: list[dict[str, Any]]) -> str:
+    """The oracle's rows of ``platform.differences``, per foot (none when it did not walk)."""
+    oracle = [r for r in rows if r["planner"] == "oracle"]
+    if not oracle:
+        return "the profile walks no oracle"
+    return "; ".join(f"{r['foot']}: {_differences(r)}" for r in oracle)
+
+
 def _tradeoff(rows: list[dict[str, Any]]) -> str:
     cnn = sorted((r for r in rows if r["planner"] == "cnn"), key=lambda r: r["alpha_d"])
     out = []
@@ -360,6 +368,13 @@ ROWS: tuple[Row, ...] = (
         _differences,
         "not in the paper",
         "",
+    ),
+    Row(
+        "The exact oracle minus baseline, max abs. pitch, roll [deg], per foot",
+        ("06_platform_runs.platform.differences",),
+        _oracle_differences,
+        "not in the paper",
+        "the oracle is the exact analytic cost the CNN approximates (Fig. 9's bound)",
     ),
     Row(
         "Flat feet on the platform, ours (CNN) and baseline: max abs. pitch, roll [deg]",
