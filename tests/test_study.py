@@ -272,3 +272,23 @@ def test_a_study_on_a_two_node_loopback_cluster_survives_a_killed_worker(tmp_pat
         _same_walk(platform, pool, stem)
     rows = pd.read_csv(io.StringIO(table_path(profile).read_text()))
     assert set(rows["key"]) == {json.loads((pool / f"{s}.json").read_text())["key"] for s in stems}
+
+
+def test_the_committed_study_is_current_and_within_its_size():
+    """``figures/study/``: every committed row is of this code and the committed network (none
+    stale: a change to the simulation or the platform reruns the study), once, with its
+    footholds table; the results (table and footholds) stay under 20 MB."""
+    from replicate.paths import project_root
+
+    profile = get_profile("study")
+    folder = project_root() / "figures" / "study"
+    if not (folder / "study_runs.csv").is_file():
+        pytest.skip("no committed study yet: `make study` writes it")
+    study = collect_study(profile, adopt=False, record=False)
+    table = read_table(folder / "study_runs.csv")
+    assert study.stale == [], f"stale committed runs (rerun `make study`): {study.stale[:5]}"
+    assert table["stem"].is_unique and len(table) == len(study.rows)
+    footholds = sorted((folder / "study_footholds").glob("*.csv.gz"))
+    assert sorted(p.name.removesuffix(".csv.gz") for p in footholds) == sorted(table["stem"])
+    size = (folder / "study_runs.csv").stat().st_size + sum(p.stat().st_size for p in footholds)
+    assert size < 20_000_000

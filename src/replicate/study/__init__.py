@@ -169,10 +169,10 @@ def _bool(value: Any) -> bool:
     return str(value).strip().lower() == "true" if isinstance(value, str) else bool(value)
 
 
-def collect_study(profile, adopt: bool = True) -> Study:
+def collect_study(profile, adopt: bool = True, record: bool = True) -> Study:
     """What of ``profile``'s study is done, without walking: committed rows whose key matches
     (and whose footholds table is there), then runs stored under ``data/`` (added to the
-    committed table and footholds); everything else is ``todo``."""
+    committed table and footholds unless ``record`` is False); everything else is ``todo``."""
     checkpoint = study_checkpoint(profile, adopt=adopt)
     study = Study(profile, checkpoint)
     committed = read_table(table_path(profile))
@@ -193,7 +193,7 @@ def collect_study(profile, adopt: bool = True) -> Study:
         if row is not None:
             study.stale.append(condition.stem)
         summary = stored_summary(runs_dir(profile), condition.stem, key)
-        if summary is not None:
+        if summary is not None and record:
             folder = runs_dir(profile)
             files = RunFiles(
                 summary,
@@ -204,7 +204,7 @@ def collect_study(profile, adopt: bool = True) -> Study:
             added = True
             continue
         study.todo.append((condition, config, key))
-    if added or study.stale:
+    if record and (added or study.stale):
         write_table(study)
     return study
 

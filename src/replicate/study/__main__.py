@@ -60,13 +60,24 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     profile = get_profile(args.profile, **dict(args.overrides))
     start = time.monotonic()
-    study = run_study(
-        profile,
-        address=args.address,
-        workers=args.workers,
-        limit=args.limit,
-        progress=not args.no_progress,
-    )
+    try:
+        study = run_study(
+            profile,
+            address=args.address,
+            workers=args.workers,
+            limit=args.limit,
+            progress=not args.no_progress,
+        )
+    except KeyboardInterrupt:
+        from replicate.study import collect_study
+
+        done = collect_study(profile, adopt=False)
+        print(
+            f"\ninterrupted: {len(done.rows)} of {done.total} walks of study {profile.name} are "
+            "written; run the same command again to resume",
+            flush=True,
+        )
+        return 130
     print(
         f"study {profile.name}: {len(study.rows)} of {study.total} walks done "
         f"({time.monotonic() - start:.0f} s this time); table: figures/{profile.name}/"
