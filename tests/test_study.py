@@ -4,15 +4,18 @@ same walks as the process pool's; the study's statistics against independent ref
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import io
 import ipaddress
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -153,12 +156,43 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _walk_workers() -> list[int]:
-    return [
-        pid
-        for pid in _ray_processes()
-        if Path(f"/proc/{pid}/cmdline").read_bytes().startswith(b"ray::walk:")
-    ]
+def _parent(pid: int) -> int | None:
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _cluster(temp_dir: Path) -> list[int]:
+    """The processes of the cluster whose session lives under ``temp_dir`` (its GCS, raylets and
+    their agents name it on their command line) and their children (the workers): this test's
+    own, not another Ray's on the machine."""
+    named = set()
+    for pid in _ray_processes():
+        try:
+            if str(temp_dir).encode() in Path(f"/proc/{pid}/cmdline").read_bytes():
+                named.add(pid)
+        except OSError:
+            continue
+    return sorted(named | {pid for pid in _ray_processes() if _parent(pid) in named})
+
+
+def _walk_workers(temp_dir: Path) -> list[int]:
+    found = []
+    for pid in _cluster(temp_dir):
+        try:
+            if Path(f"/proc/{pid}/cmdline").read_bytes().startswith(b"ray::walk:"):
+                found.append(pid)
+        except OSError:
+            continue
+    return found
+
+
+def _stop(temp_dir: Path) -> None:
+    """SIGKILL this test's cluster (``ray stop`` would stop every Ray of the machine)."""
+    for pid in _cluster(temp_dir):
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
 
 
 def _study(root: Path, *args: str) -> subprocess.Popen:
@@ -210,11 +244,16 @@ def test_a_study_on_a_two_node_loopback_cluster_survives_a_killed_worker(tmp_pat
     stems = [c.stem for c in study_conditions(profile)]
     assert len(stems) == 4
 
-    # 1. A local Ray instance (no --address), one walk; every server it starts is on loopback.
+    # 1. A local Ray instance (no --address), one walk; every server it starts is on loopback
+    # (the driver's descendants: the instance ray.init starts is its children).
     driver = _study(root, "--limit", "1", "--workers", "1", "--no-progress")
     addresses = set()
     while driver.poll() is None:
-        addresses |= set(_listening(_ray_processes()))
+        ray = _ray_processes()
+        mine = {driver.pid}
+        for _ in range(3):  # the driver, its GCS and raylet, their workers and agents
+            mine |= {pid for pid in ray if _parent(pid) in mine}
+        addresses |= set(_listening(sorted(mine)))
         time.sleep(0.5)
     output = driver.stdout.read()
     assert driver.returncode == 0, output
@@ -223,22 +262,28 @@ def test_a_study_on_a_two_node_loopback_cluster_survives_a_killed_worker(tmp_pat
 
     # 2. Two nodes of one cluster on loopback; the study joins it, one walk's worker is killed.
     port = _free_port()
+    temp_dir = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # short: Ray's socket paths
     try:
-        _loopback("start", "--head", "--port", str(port), "--num-cpus", "1")
+        _loopback(
+            "start", "--head", "--port", str(port), "--num-cpus", "1", f"--temp-dir={temp_dir}"
+        )
         _loopback("start", "--address", f"127.0.0.1:{port}", "--num-cpus", "1")
-        cluster = set(_listening(_ray_processes()))
-        assert all(ipaddress.ip_address(a).is_loopback for a in cluster), cluster
+        cluster = _cluster(temp_dir)
+        assert len([p for p in cluster if "raylet" in Path(f"/proc/{p}/cmdline").read_text()]) >= 2
+        addresses = set(_listening(cluster))
+        assert addresses and all(ipaddress.ip_address(a).is_loopback for a in addresses), addresses
         driver = _study(root, "--address", f"127.0.0.1:{port}", "--no-progress")
         killed = None
         deadline = time.monotonic() + 900
         while driver.poll() is None and time.monotonic() < deadline:
-            if killed is None and (workers := _walk_workers()):
+            if killed is None and (workers := _walk_workers(temp_dir)):
                 killed = workers[0]
                 os.kill(killed, signal.SIGKILL)
             time.sleep(0.2)
         output = driver.communicate(timeout=60)[0]
     finally:
-        _loopback("stop", "--force")
+        _stop(temp_dir)
+        shutil.rmtree(temp_dir, ignore_errors=True)
     assert killed is not None, "no walk's worker was seen to kill"
     assert driver.returncode == 0, output
     assert "4 of 4 walks done" in output, output
