@@ -337,3 +337,23 @@ def test_the_committed_study_is_current_and_within_its_size():
     assert sorted(p.name.removesuffix(".csv.gz") for p in footholds) == sorted(table["stem"])
     size = (folder / "study_runs.csv").stat().st_size + sum(p.stat().st_size for p in footholds)
     assert size < 20_000_000
+
+
+def test_a_runs_key_does_not_depend_on_where_the_robot_model_is_installed(tmp_path, monkeypatch):
+    """The committed study resumes on another machine: the key holds the URDF variant's digest
+    with its meshes under a placeholder root, not the install's absolute paths (which the cached
+    URDF file, and so its name, holds)."""
+    import shutil
+
+    from replicate.sim import feet
+    from replicate.sim.experiment import Condition, run_key
+
+    profile = tiny_profile()
+    before = run_key(profile, Condition("ball", "oracle", 0), None)[1]
+    source = feet.anymal_c_urdf()
+    moved = tmp_path / "a" / "b" / "c" / "d" / "e" / source.name
+    moved.parent.mkdir(parents=True)
+    shutil.copyfile(source, moved)
+    monkeypatch.setattr(feet, "anymal_c_urdf", lambda: moved)
+    assert str(tmp_path) in feet.foot_urdf("ball", cache=tmp_path / "cache").read_text()
+    assert run_key(profile, Condition("ball", "oracle", 0), None)[1] == before

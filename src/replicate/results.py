@@ -132,6 +132,8 @@ def _step(rows: list[dict[str, Any]], foot: str, planner: str, measure: str) -> 
     scale = 100.0 if measure == "slip_m" else 1.0
     for row in rows:
         if (row["foot"], row["planner"], row["measure"]) == (foot, planner, measure):
+            if row["difference"] is None:  # no step measured on a side (a short smoke walk)
+                return "n/a"
             digits = dict((m, d) for m, _, d in STEP_REPORT)[measure]
             low, high = row["low"], row["high"]
             return _with_interval(

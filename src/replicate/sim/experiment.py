@@ -24,7 +24,7 @@ import pandas as pd
 
 from replicate.environ import exit_with_parent, one_thread
 from replicate.export import BACKENDS
-from replicate.sim.feet import FEET, foot_urdf
+from replicate.sim.feet import FEET, foot_urdf_digest
 from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within
 from replicate.sim.walk import PLANNERS, SIMULATION_VERSION, WalkConfig, run_walk
 from replicate.sim.world import PLATFORM_VERSION
@@ -139,13 +139,13 @@ def _hash_of(path: str, mtime_ns: int, size: int) -> str:
 
 def _key(config: WalkConfig, checkpoint_hash: str | None) -> str:
     """Hash of everything a run depends on: its parameters, the network and what runs it (the
-    CNN planner's default backend), the robot's URDF variant (its name holds the hash of the
-    source and the feet's parameters), the simulation's behaviour version and the platform's
-    terrain version."""
+    CNN planner's default backend), the robot's URDF variant (:func:`foot_urdf_digest`: the
+    source and the feet's parameters, not the install's paths), the simulation's behaviour
+    version and the platform's terrain version."""
     params = config.describe() | {
         "checkpoint": checkpoint_hash,
         "cnn_backend": BACKENDS[0] if config.planner == "cnn" else None,
-        "urdf": foot_urdf(config.foot).name,
+        "urdf": foot_urdf_digest(config.foot),
         "simulation": SIMULATION_VERSION,
         "platform": PLATFORM_VERSION,
     }

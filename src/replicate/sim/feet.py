@@ -315,6 +315,17 @@ def _variant(source: str, foot: str, mesh_root: Path) -> bytes:
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
 
+def foot_urdf_digest(foot: str) -> str:
+    """A digest of the robot ``foot`` walks with, independent of where example-robot-data is
+    installed: the URDF variant with its meshes under a fixed placeholder root (the cached
+    file's name, :func:`foot_urdf`, holds the absolute mesh paths of this machine's install).
+    Part of every platform run's key, so that a run keyed on one machine is found on another."""
+    if foot not in FEET:
+        raise ValueError(f"unknown foot {foot!r}; the simulation has {FEET}")
+    variant = _variant(anymal_c_urdf().read_text(), foot, Path("/example-robot-data-share"))
+    return hashlib.sha256(variant).hexdigest()[:12]
+
+
 def foot_urdf(foot: str, cache: Path | None = None) -> Path:
     """Path of the ANYmal C URDF with ``foot`` (``"ball"``, ``"flat"`` or ``"soft"``), generated
     into the cache on first use."""

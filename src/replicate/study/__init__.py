@@ -287,6 +287,7 @@ def connect(address: str | None = None, workers: int | None = None) -> None:
     if address is None:
         bind_to_loopback()
         ray.init(
+            address="local",  # a new instance, even when a cluster of `ray start` is running
             num_cpus=workers or os.cpu_count() or 1,
             include_dashboard=False,
             _node_ip_address=LOOPBACK,
