@@ -117,6 +117,8 @@ def detectable_difference(
         sd = math.sqrt(float(squares.sum()) / dof)
         scale = sd * math.sqrt(2 / n)
         upper = 2 * (stats.norm.ppf(1 - alpha / 2) + stats.norm.ppf(power)) * scale
+        while not t_test_power(upper / scale, 2 * (n - 1), alpha) >= power:  # few runs: heavy tails
+            upper *= 2
         difference = optimize.brentq(
             lambda d, s=scale, df=2 * (n - 1): t_test_power(d / s, df, alpha) - power, 0.0, upper
         )
@@ -136,7 +138,11 @@ def t_test_power(effect: float, df: int, alpha: float = 0.05) -> float:
     """Power of the two-sided t test at level ``alpha`` with ``df`` degrees of freedom when the
     true difference is ``effect`` standard errors (the noncentral t distribution)."""
     critical = stats.t.ppf(1 - alpha / 2, df)
-    return float(stats.nct.sf(critical, df, effect) + stats.nct.cdf(-critical, df, effect))
+    upper = stats.nct.sf(critical, df, effect)
+    if not np.isfinite(upper):  # scipy's tail is NaN far out at few degrees of freedom
+        upper = 1.0 - stats.nct.cdf(critical, df, effect)
+    lower = stats.nct.cdf(-critical, df, effect)
+    return float(upper + (lower if np.isfinite(lower) else 0.0))
 
 
 def against_baseline(table: pd.DataFrame, measure: str = "max_abs_roll_deg") -> pd.DataFrame:
