@@ -26,6 +26,7 @@ from scipy import stats
 
 from replicate.profiles import get_profile
 from replicate.sim.experiment import run_platform
+from replicate.sim.metrics import mean_interval
 from replicate.study import (
     TIMING_COLUMNS,
     TIMING_KEYS,
@@ -35,7 +36,7 @@ from replicate.study import (
     table_path,
 )
 from replicate.study.__main__ import parse_override
-from replicate.study.analysis import detectable_difference, mean_interval
+from replicate.study.analysis import detectable_difference
 from replicate.study.loopback import is_loopback, ray_arguments
 
 #: A tiny study: ball feet, the two planners that need no network, two seeds, no sweep (4 walks

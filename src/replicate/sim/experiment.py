@@ -100,6 +100,12 @@ def sweep_conditions(profile) -> list[Condition]:
     ]
 
 
+def slowest_first(condition: Condition) -> int:
+    """Sort key putting the slowest walks first (soft, then flat, then ball feet), so that no
+    worker is left alone with a long walk at the end."""
+    return {"soft": 0, "flat": 1}.get(condition.foot, 2)
+
+
 def terrain_seed(profile, seed: int) -> int:
     """The platform layout of a run with ``seed``: its own (``platform_terrain_per_run``, so
     that the intervals over seeds hold the terrain's variation, not only the start's), else the
@@ -250,7 +256,7 @@ def run_platform(
         bar = progress_bar(total=len(todo), desc="platform runs", unit="walk", disable=not progress)
         n = max(1, min(workers or profile.platform_workers, len(todo)))
         # The slowest runs (soft, then flat feet) first, so that no worker is left alone at the end.
-        todo.sort(key=lambda item: {"soft": 0, "flat": 1}.get(item[0].foot, 2))
+        todo.sort(key=lambda item: slowest_first(item[0]))
         try:
             with (
                 one_thread(),

@@ -50,13 +50,14 @@ from replicate.sim.experiment import (
     RunFiles,
     conditions,
     run_key,
+    slowest_first,
     stored_summary,
     sweep_conditions,
     terrain_seed,
     walk_files,
     write_run,
 )
-from replicate.sim.metrics import COMMON_DISTANCE, STEP_MEASURES, max_abs_within, step_means
+from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within, step_means
 from replicate.sim.walk import WalkConfig
 from replicate.sim.world import PLATFORM_START
 from replicate.storage import atomic_write_bytes
@@ -348,9 +349,7 @@ def run_study(
     study = collect_study(profile)
     # Seed by seed, so that a study stopped early (or committed partway) has the same seeds in
     # every arm; within a seed the slowest walks (soft, then flat feet) first.
-    todo = sorted(
-        study.todo, key=lambda item: (item[0].seed, {"soft": 0, "flat": 1}.get(item[0].foot, 2))
-    )
+    todo = sorted(study.todo, key=lambda item: (item[0].seed, slowest_first(item[0])))
     todo = todo[:limit] if limit is not None else todo
     if not todo:
         return study
@@ -382,7 +381,3 @@ def run_study(
             + "; ".join(f"{stem}: {error}" for stem, error in failed)
         )
     return study
-
-
-#: The per-step measures of a study row (:func:`study_row`), by their table names.
-STEP_COLUMNS = tuple(f"step_{k}" for k in STEP_MEASURES)

@@ -18,6 +18,8 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, stats
 
+from replicate.sim.metrics import mean_interval
+
 #: (column of the study table, label) of each measure with an interval.
 MEASURES = (
     ("max_abs_roll_deg", "max |roll| [deg]"),
@@ -27,19 +29,6 @@ MEASURES = (
     ("step_moved_share", "footholds moved > 3 cm"),
     ("mean_speed_mps", "mean speed [m/s]"),
 )
-
-
-def mean_interval(values, confidence: float = 0.95) -> tuple[float, float, float]:
-    """Mean of the finite ``values`` and its Student-t ``confidence`` interval (NaN bounds with
-    fewer than two values)."""
-    x = np.asarray([v for v in values if np.isfinite(v)], dtype=float)
-    if len(x) == 0:
-        return math.nan, math.nan, math.nan
-    mean = float(x.mean())
-    if len(x) < 2:
-        return mean, math.nan, math.nan
-    half = float(stats.t.ppf(0.5 + confidence / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
-    return mean, mean - half, mean + half
 
 
 def _outcomes(group: pd.DataFrame) -> dict[str, int]:
