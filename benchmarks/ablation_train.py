@@ -1,16 +1,29 @@
-"""Ablation of the training choices at an equal budget of optimiser steps (issue: labels and
-training). Trains each variant of the ``default`` profile's training on the same dataset for the
-same number of steps (one thread each, two at a time) and prints the test metrics of each on the
-same test patches (eq. 13's RMSE, accuracy, feasible-cell RMSE, infeasible recall).
+"""Ablation of the training choices (issues: labels and training; the network at the
+feasibility border). Trains each variant of the ``default`` profile's training from scratch, with
+several seeds, and scores every run on the whole test split (all its patches x 13 feet) and the
+whole unseen-feet split, with the planners' view offline beside it.
 
-    python benchmarks/ablation_train.py [--steps 600] [--patches 200] [--out /tmp/ablation]
+    python benchmarks/ablation_train.py --budget short [--seeds 0 1] [--only NAME ...]
+    python benchmarks/ablation_train.py --budget full  [--seeds 0 1] [--only NAME ...]
+                                        [--workers 2] [--out data/ablation]
 
-Needs ``data/default/dataset`` with its ``classes.json`` (notebooks 02 and 03). Variants
-(:data:`VARIANTS`): patch-grouped batches of 8 patches x 13 feet, with the expected squared
-class-distance term (lambda 0.01), with dropout 0.1, with a constant learning rate instead of
-warm-up + cosine; 16 x 4, 32 x 2 and 32 x 1 batches; 32 x 1 with the distance term at lambda
-0.01 (the default), 0.05 and 0.2, and at 0.01 with twice the learning rate. Runs are kept in
-``--out`` and reused when rerun with the same budget.
+``short`` (:data:`VARIANTS`): 600 optimiser steps each, the batch layouts and loss options of
+the first ablation. ``full`` (:data:`LEVERS`): the ``default`` profile's budget (3,500 steps),
+the levers of the feasibility border: eq. 12's class weights against equal ones, the distance
+term's weight (0.01 against 0.05), a BatchNorm recalibration pass after training (the ``default``
+runs' ``best.pt``, population statistics over 200 training batches:
+:func:`replicate.train.recalibrate_batchnorm`), and the kinematic margin's ramp
+(``margin_scale`` 2 cm against 4 and 8 cm: a label change, so those runs train and score on a
+dataset of their own, built under ``--out``; their RMSE is on their own labels).
+
+Per run (``<out>/<budget>/<variant>/seed_<k>/``: the training's folder and ``metrics.json``,
+reused when present, so an interrupted ablation resumes): eq. 13's RMSE and the class metrics of
+the test split, the border's share of its squared error, the worst trained foot's RMSE (test
+split) and the worst unseen foot's (unseen split), and, for the ball, flat and soft feet on the
+profile's ``regret_patches`` test patches, the mean foothold regret of the CNN's choice (classes,
+alpha_d 35/m) and the share of choices within 3 cm of the workspace border (the CNN's and the
+labels' own). Writes ``ablation_train.md`` (both budgets, every variant's mean over its seeds and
+the seeds' range) and ``ablation_train.json`` into ``--out``. One thread per run.
 """
 
 from __future__ import annotations
@@ -31,8 +44,12 @@ import numpy as np  # noqa: E402
 
 from replicate.cpu import cpu_model  # noqa: E402
 
-#: name -> (run folder, overrides of the default profile's training); every variant states its
-#: batch and loss in full, so that the table does not change meaning when the profile does.
+SHORT_STEPS = 600
+_BASE = {"distance_loss": 0.0, "dropout": 0.0, "lr_schedule": "cosine"}
+
+#: short budget: name -> (run folder, overrides of the default profile's training); every variant
+#: states its batch and loss in full, so that the table does not change meaning when the
+#: profile does.
 VARIANTS = {
     "8 patches x 13 feet": ("profile", {"patches_per_batch": 8, "feet_per_patch": 13}),
     "8 x 13 + distance term 0.01": (
@@ -77,80 +94,277 @@ VARIANTS = {
         },
     ),
 }
-_BASE = {"distance_loss": 0.0, "dropout": 0.0, "lr_schedule": "cosine"}
+
+#: full budget: name -> (run folder, {"train": overrides of the default profile's training,
+#: "dataset": overrides of its dataset (a label change), "recalibrate": BatchNorm passes after
+#: training (0: none), "from": the folder whose trained runs are recalibrated instead of
+#: training anew}).
+DEFAULT_LEVER = "default: eq. 12 weights, distance 0.01, margin ramp 2 cm"
+LEVERS = {
+    DEFAULT_LEVER: ("default", {}),
+    "equal class weights": ("equal_class_weights", {"train": {"class_weighting": "equal"}}),
+    "distance term 0.05": ("distance_0.05", {"train": {"distance_loss": 0.05}}),
+    "default + BatchNorm recalibration (200 batches)": (
+        "default_bn_recalibrated",
+        {"recalibrate": 200, "from": "default"},
+    ),
+    "margin ramp 4 cm": ("margin_4cm", {"dataset": {"margin_scale": 0.04}}),
+    "margin ramp 8 cm": ("margin_8cm", {"dataset": {"margin_scale": 0.08}}),
+}
+
+#: the columns of the tables: metrics.json key -> header
+COLUMNS = {
+    "rmse": "rmse",
+    "accuracy": "accuracy",
+    "feasible_rmse": "feasible_rmse",
+    "infeasible_recall": "infeasible_recall",
+    "infeasible_as_cheap": "infeasible_as_cheap",
+    "border_error_share": "border share",
+    "worst_trained_rmse": "worst trained foot",
+    "unseen_rmse": "unseen rmse",
+    "worst_unseen_rmse": "worst unseen foot",
+    "regret_mean": "regret [classes]",
+    "cnn_near_border": "CNN within 3 cm",
+    "labels_near_border": "labels within 3 cm",
+}
 
 
-def run(name: str, steps: int, patches: int, out: str) -> dict:
+def dataset_for(overrides: dict, out: Path) -> Path:
+    """The ``default`` dataset, or one with ``overrides`` of its config built under ``out``
+    (with its class table: Algorithm 1 and eq. 12 as notebook 03)."""
+    from replicate.dataset import DatasetConfig, synthesize
+    from replicate.paths import dataset_dir
+    from replicate.profiles import get_profile
+    from replicate.rebalance import rebalance_dataset
+
+    if not overrides:
+        return dataset_dir("default")
+    name = "_".join(f"{k}_{v}" for k, v in sorted(overrides.items()))
+    folder = out / "datasets" / name
+    profile = get_profile("default")
+    config = DatasetConfig.from_profile(profile, **overrides)
+    synthesize(config, folder, workers=profile.dataset_workers, progress=True)
+    if not (folder / "classes.json").is_file():
+        rebalance_dataset(folder, profile.n_classes, profile.class_weight_c)
+    return folder
+
+
+def _split_metrics(model, data, table, split: str) -> tuple[dict, float]:
+    """Class metrics of a whole split (every patch with all its feet) and its worst foot's
+    RMSE."""
+    from replicate.evaluate import confusion_matrix, metrics_from_confusion, predict_grouped
+    from replicate.train import PatchBatches
+
+    batches = PatchBatches(data, split, table)
+    total = np.zeros((table.n_classes, table.n_classes), dtype=np.int64)
+    per_foot = np.zeros((batches.feet, table.n_classes, table.n_classes), dtype=np.int64)
+    for start in range(0, len(batches), 100):
+        groups = batches.groups[start : start + 100]
+        inputs, feet, labels = data.gather(groups.ravel())
+        pred = predict_grouped(model, inputs[:: groups.shape[1]], feet[: groups.shape[1]])
+        true = table.to_classes(labels).reshape(len(groups), groups.shape[1], *labels.shape[1:])
+        for k in range(groups.shape[1]):
+            per_foot[k] += confusion_matrix(true[:, k], pred[k], table.n_classes)
+    total = per_foot.sum(axis=0)
+    worst = max(metrics_from_confusion(cm).rmse for cm in per_foot)
+    return asdict(metrics_from_confusion(total)), float(worst)
+
+
+def _planner_metrics(model, data, table, profile) -> dict:
+    """Mean regret of the CNN's choice and the shares of choices within 3 cm of the workspace
+    border, over the ball, flat and soft feet on ``regret_patches`` test patches."""
+    from replicate.evaluate import foothold_regret, near_border_share, nominal_cell, predict
+    from replicate.foot import PRESETS
+    from replicate.labels import level_costs
+    from replicate.planner import expected_classes
+
+    feet = {name: (f.cp, f.cr) for name, f in PRESETS.items()}
+    inputs, labels = data.patches("test", profile.regret_patches, feet)
+    nominal = nominal_cell(inputs.shape[1:], "LF", profile.resolution)
+    regret, cnn, own = [], [], []
+    for name, (cp, cr) in feet.items():
+        rows = np.tile(np.array([[cp, cr]], np.float32), (len(inputs), 1))
+        network = expected_classes(predict(model, inputs, rows, probabilities=True))
+        analytic = table.fractional_classes(level_costs(labels[name]))
+        r = foothold_regret(
+            analytic, network, nominal, profile.resolution, smoothing=profile.smoothing_cells
+        )
+        regret.append(r.summary()["mean regret [classes]"])
+        cnn.append(near_border_share(inputs, r.network_cell, 0.03, profile.resolution))
+        own.append(near_border_share(inputs, r.analytic_cell, 0.03, profile.resolution))
+    return {
+        "regret_mean": float(np.mean(regret)),
+        "cnn_near_border": float(np.mean(cnn)),
+        "labels_near_border": float(np.mean(own)),
+    }
+
+
+def score(model, dataset: Path) -> dict:
+    """Every column of the tables for one trained network on its dataset."""
+    from replicate.profiles import get_profile
+    from replicate.rebalance import read_classes
+    from replicate.shards import Dataset
+
+    data = Dataset(dataset)
+    table, _ = read_classes(dataset, data.metadata["config_key"])
+    test, worst_trained = _split_metrics(model, data, table, "test")
+    unseen, worst_unseen = _split_metrics(model, data, table, "unseen")
+    return {
+        **test,
+        "worst_trained_rmse": worst_trained,
+        "unseen_rmse": unseen["rmse"],
+        "worst_unseen_rmse": worst_unseen,
+        **_planner_metrics(model, data, table, get_profile("default")),
+    }
+
+
+def train_and_score(
+    folder: Path,
+    dataset: Path,
+    config,
+    recalibrate: int = 0,
+    source: Path | None = None,
+    label: dict | None = None,
+) -> dict:
+    """Train ``config`` on ``dataset`` into ``folder`` (resumed or reused when there), or take
+    ``source``'s trained run, optionally recalibrate its BatchNorm statistics over
+    ``recalibrate`` training batches, and score it (:func:`score`), cached with ``label`` as
+    ``metrics.json`` in ``folder``."""
     import torch
 
     from replicate.checkpoint import load_checkpoint, model_from_checkpoint
-    from replicate.evaluate import confusion_matrix, metrics_from_confusion, predict_grouped
-    from replicate.paths import dataset_dir
     from replicate.rebalance import read_classes
     from replicate.shards import Dataset
-    from replicate.train import PatchBatches, TrainConfig, train
+    from replicate.storage import atomic_write_json
+    from replicate.train import PatchBatches, random_batches, recalibrate_batchnorm
+    from replicate.train import train as train_network
 
+    cached = folder / "metrics.json"
+    if cached.is_file():
+        return json.loads(cached.read_text())
     torch.set_num_threads(1)
-    profile = TrainConfig.from_profile("default")
-    budget = {
-        "train_steps": steps,
-        "validation_every": max(steps // 2, 1),
-        "warmup_steps": min(profile.warmup_steps, steps // 10),
-        "train_minutes": 0.0,
-    }
-    folder_name, overrides = VARIANTS[name]
-    config = replace(profile, **{**budget, **_BASE, **overrides})
-    folder = Path(out) / folder_name
     t0 = time.perf_counter()
-    best = train(dataset_dir("default"), folder, config, resume=True, progress=False)
+    best = train_network(dataset, source or folder, config, resume=True, progress=False)
     seconds = time.perf_counter() - t0
     model = model_from_checkpoint(load_checkpoint(best))
-    data = Dataset(dataset_dir("default"))
-    table, _ = read_classes(dataset_dir("default"), data.metadata["config_key"])
-    test = PatchBatches(data, "test", table)
-    ids = np.arange(min(patches, len(test)))
-    rows = test.groups[ids]
-    inputs, feet, labels = data.gather(rows.ravel())
-    pred = predict_grouped(model, inputs[:: rows.shape[1]], feet[: rows.shape[1]])  # (F, P, ..)
-    true = table.to_classes(labels).reshape(len(ids), rows.shape[1], *labels.shape[1:])
-    cm = confusion_matrix(np.swapaxes(true, 0, 1), pred, table.n_classes)
-    return {"variant": name, "seconds": seconds, **asdict(metrics_from_confusion(cm))}
+    if recalibrate:
+        data = Dataset(dataset)
+        table, _ = read_classes(dataset, data.metadata["config_key"])
+        batches = PatchBatches(data, "train", table)
+        inputs = random_batches(batches, recalibrate, config, torch.device("cpu"), config.seed)
+        recalibrate_batchnorm(model, inputs)
+    result = {
+        **(label or {}),
+        "seed": config.seed,
+        "train_steps": config.train_steps,
+        "seconds": seconds,
+        "cpu": cpu_model(),
+        **score(model, dataset),
+    }
+    atomic_write_json(cached, result)
+    return result
+
+
+def run(budget: str, name: str, seed: int, out: str) -> dict:
+    """Train (or reuse) and score one run of one variant of ``budget``."""
+    from replicate.train import TrainConfig
+
+    profile = TrainConfig.from_profile("default")
+    if budget == "short":
+        folder_name, overrides = VARIANTS[name]
+        spec = {"train": {**_BASE, **overrides}}
+        budget_fields = {
+            "train_steps": SHORT_STEPS,
+            "validation_every": SHORT_STEPS // 2,
+            "warmup_steps": min(profile.warmup_steps, SHORT_STEPS // 10),
+        }
+    else:
+        folder_name, spec = LEVERS[name]
+        budget_fields = {}
+    root = Path(out)
+    config = replace(
+        profile, seed=seed, train_minutes=0.0, **budget_fields, **spec.get("train", {})
+    )
+    source = root / budget / spec["from"] / f"seed_{seed}" if "from" in spec else None
+    result = train_and_score(
+        root / budget / folder_name / f"seed_{seed}",
+        dataset_for(spec.get("dataset", {}), root),
+        config,
+        spec.get("recalibrate", 0),
+        source,
+        {"budget": budget, "variant": name},
+    )
+    return result
+
+
+def _cell(values: list[float]) -> str:
+    if len(values) == 1:
+        return f"{values[0]:.3f}"
+    return f"{np.mean(values):.3f} ({min(values):.3f}-{max(values):.3f})"
+
+
+def table(results: list[dict], budget: str) -> list[str]:
+    """The markdown table of one budget: a row per variant, mean over seeds (seeds' range)."""
+    names = [
+        n
+        for n in (VARIANTS if budget == "short" else LEVERS)
+        if any(r["variant"] == n and r["budget"] == budget for r in results)
+    ]
+    if not names:
+        return []
+    rows = [r for r in results if r["budget"] == budget]
+    seeds = sorted({r["seed"] for r in rows})
+    steps = rows[0]["train_steps"]
+    cpus = sorted({r["cpu"] for r in rows})
+    lines = [
+        f"{'Equal' if budget == 'short' else 'Full'} budget: {steps:,} optimiser steps per run, "
+        f"seeds {', '.join(map(str, seeds))}; each cell the mean over the seeds (their range); "
+        "test metrics on the whole test split (all patches x 13 feet), the unseen feet on the "
+        "whole unseen split; regret and border shares over the ball, flat and soft feet on 200 "
+        f"test patches (`benchmarks/ablation_train.py --budget {budget}`, {'; '.join(cpus)}, one "
+        "thread per run).",
+        "",
+        "| variant | seeds | " + " | ".join(COLUMNS.values()) + " |",
+        "|" + " --- |" * (len(COLUMNS) + 2),
+    ]
+    for name in names:
+        mine = [r for r in rows if r["variant"] == name]
+        cells = [_cell([r[k] for r in mine]) for k in COLUMNS]
+        lines.append(f"| {name} | {len(mine)} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=600)
-    parser.add_argument("--patches", type=int, default=200)
-    parser.add_argument("--out", default="/tmp/ablation")
+    parser.add_argument("--budget", choices=("short", "full"), default="full")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument("--only", nargs="*", default=None)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", default="data/ablation")
     args = parser.parse_args()
-    names = args.only or list(VARIANTS)
-    with ProcessPoolExecutor(2) as pool:
-        futures = [pool.submit(run, n, args.steps, args.patches, args.out) for n in names]
-        results = [f.result() for f in futures]
-    lines = [
-        f"Equal budget: {args.steps} optimiser steps of the `default` training on its dataset; "
-        f"test metrics on {args.patches} test patches x 13 feet (`benchmarks/ablation_train.py`, "
-        f"{cpu_model()}, one thread per run, two runs at a time).",
-        "",
-    ]
-    keys = (
-        "rmse",
-        "accuracy",
-        "feasible_rmse",
-        "feasible_accuracy",
-        "infeasible_recall",
-        "infeasible_as_cheap",
-    )
-    lines.append("| variant | " + " | ".join(keys) + " |")
-    lines.append("|" + " --- |" * (len(keys) + 1))
-    for r in results:
-        lines.append(f"| {r['variant']} | " + " | ".join(f"{r[k]:.3f}" for k in keys) + " |")
-    print("\n".join(lines))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    names = args.only or list(VARIANTS if args.budget == "short" else LEVERS)
+    if args.budget == "full":
+        for name in names:  # the datasets of label changes first, two processes each
+            dataset_for(LEVERS[name][1].get("dataset", {}), out)
+        # a recalibration reuses another lever's runs: train those first
+        names.sort(key=lambda n: "from" in LEVERS[n][1])
+    jobs = [(args.budget, n, s, str(out)) for s in args.seeds for n in names]
+    with ProcessPoolExecutor(args.workers) as pool:
+        first = [pool.submit(run, *job) for job in jobs if "from" not in _spec(*job[:2])]
+        for f in first:
+            f.result()
+        for f in [pool.submit(run, *job) for job in jobs if "from" in _spec(*job[:2])]:
+            f.result()
+    results = [json.loads(p.read_text()) for p in sorted(out.glob("*/*/seed_*/metrics.json"))]
+    lines = [*table(results, "short"), "", *table(results, "full")]
+    print("\n".join(lines))
     (out / "ablation_train.json").write_text(json.dumps(results, indent=1))
     (out / "ablation_train.md").write_text("\n".join(lines) + "\n")
+
+
+def _spec(budget: str, name: str) -> dict:
+    return {} if budget == "short" else LEVERS[name][1]
 
 
 if __name__ == "__main__":

@@ -7,7 +7,14 @@ the ``default`` profile's step (32 patches x 1 foot, channels_last, bf16 if nati
 that learned most per second in ``benchmarks/ablation_train.py``). Target: the grouped step
 >= 2x the replaced step's rows per second.
 
+Then the levers of steps per second on the ``default`` step (issue: the network at the
+feasibility border): one thread against two, and ``torch.compile`` (inductor, the first calls
+compile and are not timed) against eager, each as ms per step and the ratio to eager on one
+thread, measured in the same run. A lever is adopted only when it pays on both CPUs of the
+machine kind; the budget stays a number of steps.
+
     python benchmarks/bench_train.py [--dataset data/default/dataset] [--steps 6] [--threads 2]
+                                     [--no-compile]
 
 Without a dataset it synthesizes a small one (smoke-sized) in a temporary folder.
 """
@@ -44,11 +51,15 @@ def _dataset(path: str | None, tmp: Path) -> Path:
     return out
 
 
-def rows_per_second(batches, weights, config: TrainConfig, steps: int) -> float:
+def rows_per_second(
+    batches, weights, config: TrainConfig, steps: int, compiled: bool = False
+) -> float:
     torch.manual_seed(0)
     model = FootholdNet(num_classes=len(weights), dropout=config.dropout)
     if config.channels_last:
         model = model.to(memory_format=torch.channels_last)
+    if compiled:  # train_step calls model.forward_grouped: compile that bound method
+        model.forward_grouped = torch.compile(model.forward_grouped)
     optimizer = torch.optim.AdamW(model.parameters(), lr=1e-3)
     feet = min(config.feet_per_patch, batches.feet)
     state = {"step": 0}
@@ -62,8 +73,8 @@ def rows_per_second(batches, weights, config: TrainConfig, steps: int) -> float:
         batch = batches.batch(ids, columns, torch.device("cpu"))
         train_step(model, batch, optimizer, weights, config, torch.device("cpu"))
 
-    for _ in range(2):
-        step()  # warm-up: oneDNN picks its kernels on the first calls
+    for _ in range(3 if compiled else 2):
+        step()  # warm-up: oneDNN picks its kernels (and inductor compiles) on the first calls
     return config.patches_per_batch * feet / median_seconds(step, steps)
 
 
@@ -72,6 +83,7 @@ def main() -> None:
     parser.add_argument("--dataset", default="data/default/dataset")
     parser.add_argument("--steps", type=int, default=6)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--no-compile", action="store_true", help="skip torch.compile")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     with tempfile.TemporaryDirectory() as tmp:
@@ -99,6 +111,18 @@ def main() -> None:
             name: (rows_per_second(batches, weights, c, args.steps), c)
             for name, c in variants.items()
         }
+        levers = {}
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            for compiled in (False, True)[: 1 if args.no_compile else 2]:
+                name = f"default, {threads} thread{'s' * (threads > 1)}, " + (
+                    "torch.compile" if compiled else "eager"
+                )
+                try:
+                    levers[name] = rows_per_second(batches, weights, profile, args.steps, compiled)
+                except Exception as err:  # inductor needs a C++ compiler; say why it is out
+                    print(f"{name}: not measured ({type(err).__name__}: {err})")
+        torch.set_num_threads(args.threads)
     print(f"torch {torch.__version__}, {args.threads} threads; native bf16: {native_bf16()}")
     reference = rates["replaced: 32 x 1, NCHW, float32"][0]
     for name, (rate, config) in rates.items():
@@ -110,6 +134,11 @@ def main() -> None:
     ratio = rates["grouped 8 x 13, channels_last, bf16 if native"][0] / reference
     verdict = "met" if ratio >= TARGET else "NOT met"
     print(f"grouped / replaced rows per second: {ratio:.2f}x (target >= {TARGET}x: {verdict})")
+    print(f"levers of the default step ({profile.patches_per_batch} x {profile.feet_per_patch}):")
+    base = levers.get("default, 1 thread, eager")
+    for name, rate in levers.items():
+        ms = 1e3 * profile.patches_per_batch * profile.feet_per_patch / rate
+        print(f"{name:>46}: {ms:5.0f} ms/step ({rate / base:.2f}x eager on 1 thread)")
 
 
 if __name__ == "__main__":

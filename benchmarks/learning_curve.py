@@ -3,12 +3,12 @@ against the budget of optimiser steps, the same training at every budget (warm-u
 to zero at the budget's end; 32 patches x 1 foot, the distance term at 0.01), and the budget a
 power law through the measured points puts at RMSE 1.0.
 
-    python benchmarks/learning_curve.py [--steps 1750 7000 12000] [--patches 200]
-                                        [--out /tmp/learning_curve]
+    python benchmarks/learning_curve.py [--steps 1750 7000 12000] [--seeds 0]
+                                        [--out data/learning_curve]
 
 Each budget trains from scratch on ``data/default/dataset`` (one thread per run, two at a time,
-runs kept in ``--out`` and reused) and is scored like ``ablation_train.py`` (the same test
-patches x 13 feet). Writes ``learning_curve.md`` and ``.json`` into ``--out``.
+runs kept in ``--out`` and reused) and is scored like ``ablation_train.py`` (the whole test
+split, all patches x 13 feet). Writes ``learning_curve.md`` and ``.json`` into ``--out``.
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-from ablation_train import _cpu, run  # noqa: E402
+from ablation_train import train_and_score  # noqa: E402
 
-DEFAULT = "32 x 1 + distance term 0.01 (default)"
+from replicate.cpu import cpu_model  # noqa: E402
 
 
 def power_law(steps: np.ndarray, rmse: np.ndarray) -> tuple[float, float]:
@@ -38,21 +38,41 @@ def power_law(steps: np.ndarray, rmse: np.ndarray) -> tuple[float, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, nargs="+", default=[1750, 7000, 12000])
-    parser.add_argument("--patches", type=int, default=200)
-    parser.add_argument("--out", default="/tmp/learning_curve")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--out", default="data/learning_curve")
     args = parser.parse_args()
+    from dataclasses import replace
+
+    from replicate.paths import dataset_dir
+    from replicate.train import TrainConfig
+
+    profile = replace(TrainConfig.from_profile("default"), train_minutes=0.0)
     with ProcessPoolExecutor(2) as pool:
         futures = {
-            s: pool.submit(run, DEFAULT, s, args.patches, str(Path(args.out) / f"steps_{s}"))
+            (s, seed): pool.submit(
+                train_and_score,
+                Path(args.out) / f"steps_{s}" / f"seed_{seed}",
+                dataset_dir("default"),
+                replace(profile, train_steps=s, seed=seed),
+            )
             for s in args.steps
+            for seed in args.seeds
         }
-        results = [{"steps": s, **f.result()} for s, f in futures.items()]
-    results.sort(key=lambda r: r["steps"])
+        runs = [{"steps": s, **f.result()} for (s, _), f in futures.items()]
+    results = []
+    for s in sorted(set(args.steps)):  # mean over the seeds per budget
+        mine = [r for r in runs if r["steps"] == s]
+        keys = ("rmse", "accuracy", "feasible_rmse", "infeasible_recall", "seconds")
+        results.append(
+            {"steps": s, "seeds": len(mine)}
+            | {k: float(np.mean([r[k] for r in mine])) for k in keys}
+        )
     steps = np.array([r["steps"] for r in results], dtype=float)
     rmse = np.array([r["rmse"] for r in results])
     lines = [
-        f"Learning curve of the `default` training, test metrics on {args.patches} test patches "
-        f"x 13 feet (`benchmarks/learning_curve.py`, {_cpu()}, one thread per run).",
+        "Learning curve of the `default` training, test metrics on the whole test split (all "
+        f"patches x 13 feet), mean over seeds {', '.join(map(str, args.seeds))} "
+        f"(`benchmarks/learning_curve.py`, {cpu_model()}, one thread per run).",
         "",
         "| optimiser steps | rmse | accuracy | feasible_rmse | infeasible_recall | seconds |",
         "| --- | --- | --- | --- | --- | --- |",
@@ -75,7 +95,9 @@ def main() -> None:
     print("\n".join(lines))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "learning_curve.json").write_text(json.dumps({"runs": results, "fit": fit}, indent=1))
+    (out / "learning_curve.json").write_text(
+        json.dumps({"runs": runs, "means": results, "fit": fit}, indent=1)
+    )
     (out / "learning_curve.md").write_text("\n".join(lines) + "\n")
 
 

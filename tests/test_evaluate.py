@@ -10,6 +10,7 @@ from replicate.evaluate import (
     confusion_matrix,
     foothold_regret,
     metrics_from_confusion,
+    near_border_share,
     nominal_cell,
     reweight_infeasible,
     rmse_per_map,
@@ -69,6 +70,10 @@ def test_regret_is_zero_for_the_same_map_and_the_cost_gap_otherwise():
     # After the 5 x 5 average: 50 at the network's corner, 16 x 50 / 25 = 32 at the optimum.
     assert worse.regret[0] == pytest.approx(50.0 - 16 * 50.0 / 25)
     assert worse.distance[0] > 0.1
+    # The chosen cells: one whose 5 x 5 window covers the good patch (centres 3-5), and the
+    # network's corner.
+    assert all(3 <= c <= 5 for c in worse.analytic_cell[0])
+    assert min(worse.network_cell[0]) >= 9
     infeasible = network.copy()
     analytic_inf = analytic.copy()
     analytic_inf[0, 9:12, 9:12] = np.inf
@@ -124,3 +129,20 @@ def test_feasibility_split_metrics_on_a_hand_worked_matrix():
     assert r[-1].sum() / r.sum() == pytest.approx(0.2)
     np.testing.assert_allclose(r[:-1] / r[:-1].sum(), cm[:-1] / cm[:-1].sum())
     assert metrics_from_confusion(r).infeasible_recall == pytest.approx(m.infeasible_recall)
+
+
+def test_near_border_share_reads_the_workspace_margin_at_the_chosen_cells():
+    """On flat ground at the standing height: the standing foot's cell is deep inside the
+    workspace, a cell at the workspace's edge is within 3 cm of it, one outside counts too."""
+    from replicate.kinematics.cost import kinematic_terms
+
+    patch = np.full((40, 40), -0.54)
+    margin = kinematic_terms(patch).margin
+    nominal = nominal_cell(patch.shape)
+    assert margin[nominal] > 0.03
+    edge = np.argwhere(np.isfinite(margin) & (margin < 0.01))[0]
+    outside = np.argwhere(~np.isfinite(margin))[0]
+    patches = np.stack([patch] * 4)
+    cells = np.array([nominal, edge, outside, (-1, -1)])
+    assert near_border_share(patches, cells) == pytest.approx(2 / 3)
+    assert near_border_share(patches[:1], cells[:1]) == 0.0

@@ -19,8 +19,12 @@ from replicate.model import FootholdNet
 from replicate.planner import OraclePlanner
 from replicate.shards import Dataset
 from replicate.train import (
+    PatchBatches,
     TrainConfig,
+    class_weights_for,
     learning_rate_factor,
+    random_batches,
+    recalibrate_batchnorm,
     stop_reason,
     train,
     weighted_loss,
@@ -230,3 +234,67 @@ def test_torchrun_data_parallel_trains_in_step_on_two_processes(small_dataset, t
     state = load_checkpoint(out / "last.pt")
     assert state["step"] == 1 and state["finished"]
     assert len((out / "history.csv").read_text().splitlines()) == 3
+
+
+def test_best_checkpoint_has_the_lowest_validation_rmse(small_dataset, tmp_path):
+    """best.pt is the validation with the lowest eq. 13 RMSE, recomputed here from its network's
+    predictions on the same validation patches with NumPy."""
+    from replicate.evaluate import predict_grouped
+    from replicate.rebalance import read_classes
+
+    config = replace(TINY, train_steps=8, validation_every=2, learning_rate=5e-3)
+    best = load_checkpoint(train(small_dataset, tmp_path, config, device="cpu", progress=False))
+    history = load_checkpoint(tmp_path / "last.pt")["history"]
+    rmse = [h["val_rmse"] for h in history]
+    assert best["best"]["val_rmse"] == min(rmse)
+    assert best["best"]["step"] + 1 == history[int(np.argmin(rmse))]["step"]
+    data = Dataset(small_dataset)
+    table, _ = read_classes(small_dataset, data.metadata["config_key"])
+    val = PatchBatches(data, "val", table)
+    ids = np.sort(np.random.default_rng([config.seed, 7]).permutation(len(val)))
+    ids = ids[: config.validation_patches]
+    inputs, feet, labels = data.gather(val.groups[ids].ravel())
+    pred = predict_grouped(
+        model_from_checkpoint(best), inputs[:: val.feet], feet[: val.feet]
+    )  # (F, P, 40, 40)
+    true = table.to_classes(labels).reshape(len(ids), val.feet, *labels.shape[1:])
+    err = pred.astype(np.float64) - np.swapaxes(true, 0, 1)
+    assert np.sqrt(np.mean(err**2)) == pytest.approx(best["best"]["val_rmse"], rel=1e-9)
+
+
+def test_equal_class_weighting_replaces_eq12_by_ones():
+    eq12 = np.array([7.8, 8.1, 2.2])
+    np.testing.assert_array_equal(class_weights_for(TrainConfig(), eq12), eq12)
+    equal = class_weights_for(TrainConfig(class_weighting="equal"), eq12)
+    np.testing.assert_array_equal(equal, np.ones(3))
+    with pytest.raises(ValueError, match="class_weighting"):
+        TrainConfig(class_weighting="inverse")
+
+
+def test_batchnorm_recalibration_gives_the_population_statistics(small_dataset):
+    """After recalibration the shape encoder's BatchNorm holds the mean over every pass of the
+    batch mean and unbiased variance of its input ``w c + b`` (C_p and C_r, 5 x 5 each), as
+    computed here with NumPy; the momentum is restored and the model left in eval mode."""
+    from replicate.rebalance import read_classes
+
+    data = Dataset(small_dataset)
+    table, _ = read_classes(small_dataset, data.metadata["config_key"])
+    config = replace(TINY, patches_per_batch=3, feet_per_patch=2)
+    batches = list(random_batches(PatchBatches(data, "train", table), 4, config, "cpu", seed=1))
+    assert all(f.shape == (3, 2, 2) for _, f in batches)
+    torch.manual_seed(0)
+    model = FootholdNet(num_classes=table.n_classes)
+    recalibrate_batchnorm(model, batches)
+    w = model.shape.conv.weight.detach().numpy().reshape(5, 5)
+    b = float(model.shape.conv.bias.detach())
+    means, variances = [], []
+    for _, f in batches:
+        for k in range(2):  # C_p, then C_r: the shared module's two calls
+            z = f.reshape(-1, 2)[:, k].numpy()[:, None, None] * w + b  # (B, 5, 5)
+            means.append(z.mean()), variances.append(z.var(ddof=1))
+    bn = model.shape.bn
+    assert float(bn.running_mean) == pytest.approx(np.mean(means), rel=1e-5)
+    assert float(bn.running_var) == pytest.approx(np.mean(variances), rel=1e-4)
+    assert bn.momentum == pytest.approx(0.3) and not model.training
+    with pytest.raises(ValueError, match="at least one batch"):
+        recalibrate_batchnorm(model, [])

@@ -249,6 +249,8 @@ class Regret:
     regret: np.ndarray  # (N,) classes; inf where the network chose an analytically infeasible cell
     distance: np.ndarray  # (N,) [m] between the network's and the analytic choice
     feasible: np.ndarray  # (N,) whether the map had any feasible cell
+    analytic_cell: np.ndarray  # (N, 2) the analytic choice's cell, -1 where there is none
+    network_cell: np.ndarray  # (N, 2) the network's choice's cell, -1 where there is none
 
     def summary(self) -> dict[str, float | int]:
         """Median and mean regret [classes] over the picks that are analytically feasible, the
@@ -277,21 +279,39 @@ def foothold_regret(
     both on the fractional class index (:meth:`replicate.rebalance.ClassTable.
     fractional_classes`, :func:`replicate.planner.expected_classes`); ``alpha_d`` [classes per
     metre] added to it, as the planners do."""
-    regret, gap, feasible = [], [], []
+    regret, gap, feasible, cells = [], [], [], []
     for a, b in zip(analytic, network, strict=True):
         total_a = foothold_total(a, nominal, alpha_d, resolution, smoothing)
         best_a = argmin_cell(total_a)
+        best_b = argmin_cell(foothold_total(b, nominal, alpha_d, resolution, smoothing))
+        cells.append([best_a or (-1, -1), best_b or (-1, -1)])
         if best_a is None:
             regret.append(np.nan), gap.append(np.nan), feasible.append(False)
             continue
-        best_b = argmin_cell(foothold_total(b, nominal, alpha_d, resolution, smoothing))
         if best_b is None:
             regret.append(np.inf), gap.append(np.nan), feasible.append(True)
             continue
         regret.append(float(total_a[best_b] - total_a[best_a]))
         gap.append(float(np.hypot(*(np.subtract(best_a, best_b))) * resolution))
         feasible.append(True)
-    return Regret(np.array(regret), np.array(gap), np.array(feasible))
+    cells = np.array(cells, dtype=np.int64).reshape(-1, 2, 2)
+    return Regret(np.array(regret), np.array(gap), np.array(feasible), cells[:, 0], cells[:, 1])
+
+
+def near_border_share(
+    patches: np.ndarray, cells: np.ndarray, within: float = 0.03, resolution: float = 0.02
+) -> float:
+    """Share of chosen cells ``cells (N, 2)`` (one per patch of ``patches (N, H, W)``; -1: no
+    choice, left out) whose workspace margin K_M (eq. 4) is below ``within`` [m] or that lie
+    outside the workspace: footholds within that distance of its border (LF leg)."""
+    from replicate.kinematics.cost import kinematic_terms
+
+    near = [
+        not kinematic_terms(patch, "LF", resolution).margin[tuple(cell)] >= within
+        for patch, cell in zip(patches, cells, strict=True)
+        if cell[0] >= 0
+    ]
+    return float(np.mean(near)) if near else float("nan")
 
 
 def nominal_cell(

@@ -64,6 +64,7 @@ class Profile:
     train_minutes: float = 50.0  # [min] safety net only: stops a too-slow run and warns loudly
     ordinal_loss: bool = True  # multiply the loss by |argmax - label| + 1 (authors' code)
     distance_loss: float = 0.01  # lambda of the expected squared class distance (paper: 0)
+    class_weighting: str = "eq12"  # eq. 12's class weights, or "equal" (an ablation)
     dropout: float = 0.0  # element-wise encoder dropout (Table II: 0.3; the authors' runs: none)
     channels_last: bool = True  # NHWC convolutions (faster on this CPU, benchmarks/bench_train.py)
     train_bf16: bool = True  # bf16 autocast, only on a CPU with native bf16 (AVX512-BF16 / AMX)

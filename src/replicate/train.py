@@ -18,10 +18,16 @@ with one foot each (the ablation's best per second), the ``paper`` profile 8 pat
 foot each, Table II's batch of 8. ``channels_last`` and bf16 autocast (only on a CPU
 with native bf16 instructions, :func:`native_bf16`) are speed options.
 
+Class weights: eq. 12's, from the rebalancing (``class_weighting="eq12"``), or all equal
+(``"equal"``, an ablation of how much eq. 12's low weight on the infeasible class costs at the
+feasibility border).
+
 Validation: every ``validation_every`` steps (and at the end) on a fixed subset of
-``validation_patches`` validation patches with all their feet; ``best.pt`` keeps the lowest
-validation loss, ``last.pt`` the latest state. Early stopping after ``early_stopping_patience``
-validations without improvement (0 = off).
+``validation_patches`` validation patches with all their feet: the loss as trained, the pixel
+accuracy and eq. 13's RMSE; ``best.pt`` keeps the lowest validation RMSE (the paper's metric),
+``last.pt`` the latest state. Early stopping after ``early_stopping_patience`` validations
+without a lower RMSE (0 = off). :func:`recalibrate_batchnorm` replaces a network's BatchNorm
+running statistics by population ones (an ablation; not part of training).
 
 Determinism: the model is initialised from the seed; each epoch's patch order is a permutation
 drawn from ``(seed, epoch)`` and a step's feet from ``(seed, epoch, step)``; dropout draws from
@@ -49,6 +55,7 @@ import os
 import sys
 import time
 import warnings
+from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -65,7 +72,17 @@ from replicate.rebalance import ClassTable, read_classes
 from replicate.shards import Dataset
 from replicate.storage import atomic_write, package_versions
 
-HISTORY_FIELDS = ("step", "epoch", "train_loss", "val_loss", "val_accuracy", "lr", "seconds")
+HISTORY_FIELDS = (
+    "step",
+    "epoch",
+    "train_loss",
+    "val_loss",
+    "val_accuracy",
+    "val_rmse",
+    "lr",
+    "seconds",
+)
+CLASS_WEIGHTINGS = ("eq12", "equal")
 
 
 @dataclass(frozen=True)
@@ -87,6 +104,7 @@ class TrainConfig:
     train_minutes: float = 0.0  # [min] safety net, 0 = none
     ordinal_loss: bool = True
     distance_loss: float = 0.0  # lambda of the expected squared class distance
+    class_weighting: str = "eq12"  # eq. 12's class weights, or "equal"
     dropout: float = 0.0
     channels_last: bool = True
     train_bf16: bool = True  # bf16 autocast where the CPU has native bf16
@@ -100,6 +118,10 @@ class TrainConfig:
         if self.lr_schedule not in ("cosine", "constant"):
             raise ValueError(
                 f"lr_schedule must be 'cosine' or 'constant', got {self.lr_schedule!r}"
+            )
+        if self.class_weighting not in CLASS_WEIGHTINGS:
+            raise ValueError(
+                f"class_weighting must be one of {CLASS_WEIGHTINGS}, got {self.class_weighting!r}"
             )
         for name in ("train_steps", "patches_per_batch", "feet_per_patch", "validation_every"):
             if getattr(self, name) < 1:
@@ -235,11 +257,12 @@ def evaluate_loss(
     config: TrainConfig,
     device: torch.device,
     chunk: int = 8,
-) -> tuple[float, float]:
+) -> tuple[float, float, float]:
     """Validation loss (as trained: eq. 11 and the distance term, pixel-weighted over the
-    patches' rows) and pixel accuracy, on ``patches`` with all their feet."""
+    patches' rows), pixel accuracy and eq. 13's RMSE [classes], on ``patches`` with all their
+    feet (every map has the same cells, so eq. 13's mean of map means is the pixel mean)."""
     model.eval()
-    num = den = correct = total = 0.0
+    num = den = correct = total = squared = 0.0
     with torch.inference_mode(), _autocast(config, device):
         for start in range(0, len(patches), chunk):
             x, f, y = batches.batch(patches[start : start + chunk], None, device)
@@ -249,9 +272,59 @@ def evaluate_loss(
             )
             num += float(weighted)
             den += float(total_w)
-            correct += float((logits.argmax(dim=1) == y).sum())
+            pred = logits.argmax(dim=1)
+            correct += float((pred == y).sum())
+            squared += float(((pred - y).double() ** 2).sum())
             total += y.numel()
-    return num / max(den, 1e-12), correct / max(total, 1)
+    return num / max(den, 1e-12), correct / max(total, 1), math.sqrt(squared / max(total, 1))
+
+
+def class_weights_for(config: TrainConfig, eq12: np.ndarray) -> np.ndarray:
+    """The per-class weights training uses: eq. 12's (``class_weighting="eq12"``) or ones."""
+    eq12 = np.asarray(eq12, dtype=np.float64)
+    return np.ones_like(eq12) if config.class_weighting == "equal" else eq12
+
+
+def random_batches(
+    batches: PatchBatches, steps: int, config: TrainConfig, device: torch.device, seed: int = 0
+) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+    """``steps`` batches ``(elevation, feet)`` of ``config``'s layout (``patches_per_batch``
+    distinct patches x ``feet_per_patch`` feet), drawn from ``seed``, for
+    :func:`recalibrate_batchnorm`."""
+    feet = min(config.feet_per_patch, batches.feet)
+    rng = np.random.default_rng([seed, 8])
+    for step in range(steps):
+        ids = np.sort(rng.choice(len(batches), config.patches_per_batch, replace=False))
+        x, f, _ = batches.batch(ids, batches.step_feet(seed, 0, step, len(ids), feet), device)
+        yield _layout(x, config), f
+
+
+def recalibrate_batchnorm(
+    model: FootholdNet, inputs: Iterable[tuple[torch.Tensor, torch.Tensor]]
+) -> FootholdNet:
+    """Replace every BatchNorm's running statistics of ``model`` (in place) by their average
+    over training-mode forward passes of ``inputs`` (``(elevation (P, 1, 40, 40), feet
+    (P, F, 2))`` batches, :func:`random_batches`), without gradients: population statistics
+    instead of the exponential average over the last steps of training (momentum 0.3)."""
+    norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    momenta = [m.momentum for m in norms]
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None  # cumulative average
+    passes = 0
+    model.train()
+    try:
+        with torch.no_grad():
+            for x, f in inputs:
+                model.forward_grouped(x, f)
+                passes += 1
+    finally:
+        for m, momentum in zip(norms, momenta, strict=True):
+            m.momentum = momentum
+        model.eval()
+    if not passes:
+        raise ValueError("recalibrate_batchnorm needs at least one batch")
+    return model
 
 
 def _layout(x: torch.Tensor, config: TrainConfig) -> torch.Tensor:
@@ -282,7 +355,7 @@ def _write_history(path: Path, history: list[dict[str, float]]) -> None:
 # ----------------------------------------------------------------------------- training
 def stop_reason(step: int, stale: int, elapsed_s: float, config: TrainConfig) -> str | None:
     """Why training ends after (0-based) ``step``, or ``None`` to go on: the step budget
-    (``"steps"``), ``early_stopping_patience`` validations without a better validation loss
+    (``"steps"``), ``early_stopping_patience`` validations without a lower validation RMSE
     (``"early stopping"``, when the patience is > 0), or the wall-time safety net
     (``"time budget"``, when ``train_minutes`` > 0)."""
     if step + 1 >= config.train_steps:
@@ -299,7 +372,8 @@ class _Run:
     """The mutable state of a training run (what ``last.pt`` saves besides the weights)."""
 
     history: list[dict[str, float]]
-    best: dict[str, float]  # {"step": 0-based step of the best validation loss, "val_loss"}
+    best: dict[str, float]  # {"step": 0-based step of the lowest validation RMSE, "val_rmse",
+    # "val_loss"}
     start_step: int = 0
     finished: bool = False
     reason: str | None = None
@@ -310,7 +384,7 @@ class _Run:
 
     @property
     def stale(self) -> int:
-        """Validations since the best validation loss."""
+        """Validations since the lowest validation RMSE."""
         steps = [h["step"] for h in self.history]
         return len([s for s in steps if s - 1 > self.best["step"]])
 
@@ -424,6 +498,7 @@ def train(
     data = Dataset(dataset_dir, verify=True)
     height_range = data.check_inputs("train")
     table, class_weights = read_classes(dataset_dir, data.metadata["config_key"])
+    class_weights = class_weights_for(config, class_weights)
     weights = torch.tensor(class_weights, dtype=torch.float32, device=device)
     train_patches, val_patches = (
         PatchBatches(data, "train", table),
@@ -453,7 +528,7 @@ def train(
     )
     last_path, best_path = out_dir / "last.pt", out_dir / "best.pt"
     identity = {"dataset_key": data.metadata["config_key"], "train_config": asdict(config)}
-    run = _Run([], {"step": -1, "val_loss": math.inf})
+    run = _Run([], {"step": -1, "val_rmse": math.inf, "val_loss": math.inf})
     if resume and last_path.exists():
         run = _resume(last_path, identity, model, optimizer, scheduler, device)
         if run.finished:
@@ -521,10 +596,10 @@ def train(
             over = config.train_minutes > 0 and elapsed >= 60 * config.train_minutes
             if not (due or over):
                 continue
-            val_loss, val_acc = evaluate_loss(
+            val_loss, val_acc, val_rmse = evaluate_loss(
                 model, val_patches, validation, weights, config, device
             )
-            if not math.isfinite(val_loss):
+            if not (math.isfinite(val_loss) and math.isfinite(val_rmse)):
                 raise FloatingPointError(f"non-finite validation loss at step {step + 1}")
             seconds = time.perf_counter() - t0
             t0 = time.perf_counter()
@@ -535,14 +610,15 @@ def train(
                     "train_loss": float(np.mean(losses)),
                     "val_loss": val_loss,
                     "val_accuracy": val_acc,
+                    "val_rmse": val_rmse,
                     "lr": lr,
                     "seconds": seconds,
                 }
             )
             losses = []
-            improved = val_loss < run.best["val_loss"]
+            improved = val_rmse < run.best["val_rmse"]
             if improved:
-                run.best = {"step": step, "val_loss": val_loss}
+                run.best = {"step": step, "val_rmse": val_rmse, "val_loss": val_loss}
             run.reason = stop_reason(step, run.stale, run.elapsed, config)
             run.finished = run.reason is not None
             if world > 1:  # rank 0 decides (wall times differ between processes)
@@ -559,7 +635,8 @@ def train(
                 last = run.history[-1]
                 bar.write(
                     f"step {step + 1}/{config.train_steps}: train {last['train_loss']:.4f}, "
-                    f"val {val_loss:.4f}, val accuracy {val_acc:.3f}, lr {lr:.2e}"
+                    f"val {val_loss:.4f}, val accuracy {val_acc:.3f}, val RMSE {val_rmse:.3f}, "
+                    f"lr {lr:.2e}"
                 )
             if run.reason == "time budget":
                 warnings.warn(

@@ -17,13 +17,22 @@ from replicate.plots import PLANNER_COLOURS, PLANNER_LABELS, top_down
 
 
 def plot_training_curves(history: pd.DataFrame) -> Figure:
-    """Fig. 7: validation accuracy over epochs, and the training and validation losses."""
+    """Fig. 7: validation accuracy over epochs (and eq. 13's validation RMSE, which selects
+    ``best.pt``, where the history has it), and the training and validation losses."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
     a.plot(history["epoch"], history["val_accuracy"], "o-", color="tab:blue")
     a.set_xlabel("epoch")
-    a.set_ylabel("validation accuracy")
+    a.set_ylabel("validation accuracy", color="tab:blue")
     a.set_title("Fig. 7: validation accuracy")
     a.grid(alpha=0.3)
+    if "val_rmse" in history:
+        r = a.twinx()
+        r.plot(history["epoch"], history["val_rmse"], "s--", color="tab:red")
+        best = history["val_rmse"].idxmin()
+        r.plot(history["epoch"][best], history["val_rmse"][best], "k*", ms=12, label="best.pt")
+        r.set_ylabel("validation RMSE (eq. 13) [classes]", color="tab:red")
+        r.legend(loc="center right")
+        a.set_title("Fig. 7: validation accuracy and RMSE")
     b.plot(history["epoch"], history["train_loss"], "o-", label="training")
     b.plot(history["epoch"], history["val_loss"], "o-", label="validation")
     b.set_xlabel("epoch")
