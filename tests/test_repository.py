@@ -228,6 +228,17 @@ def test_readme_numbers_are_the_committed_results():
     assert readme_block(readme) == render_readme_summary(results)
 
 
+def test_readme_study_block_is_the_committed_study():
+    """README's study block is the render of the committed ``figures/study/results.json``
+    (``make study`` refreshes both)."""
+    from replicate.results import README_STUDY_BEGIN, README_STUDY_END, render_readme_study
+
+    readme = (ROOT / "README.md").read_text()
+    results = json.loads((ROOT / "figures" / "study" / "results.json").read_text())
+    block = readme_block(readme, (README_STUDY_BEGIN, README_STUDY_END))
+    assert block == render_readme_study(results)
+
+
 def test_readme_prose_on_the_networks_errors_is_the_committed_confusion_matrix():
     """README's "about two thirds of the squared test error is at the feasibility border" and
     "9 % for the released model", against the committed confusion matrices (issue 27's metric;
@@ -279,3 +290,15 @@ def test_write_results_md_refreshes_only_the_readme_block_and_only_for_default(t
     write_results_md("default", tmp_path)
     assert readme.read_text() == after  # idempotent
     assert "not run" in render_readme_summary({"profile": "default"})
+    # The study's block is the study profile's, and only that block changes.
+    from replicate.results import README_STUDY_BEGIN, README_STUDY_END, render_readme_study
+
+    readme.write_text(after + f"\n{README_STUDY_BEGIN}\nstale\n{README_STUDY_END}\n")
+    study = json.loads((ROOT / "figures" / "study" / "results.json").read_text())
+    folder = tmp_path / "figures" / "study"
+    folder.mkdir(parents=True)
+    (folder / "results.json").write_text(json.dumps(study))
+    write_results_md("study", tmp_path)
+    text = readme.read_text()
+    assert readme_block(text) == render_readme_summary(results)
+    assert readme_block(text, (README_STUDY_BEGIN, README_STUDY_END)) == render_readme_study(study)

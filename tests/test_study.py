@@ -358,3 +358,34 @@ def test_a_runs_key_does_not_depend_on_where_the_robot_model_is_installed(tmp_pa
     monkeypatch.setattr(feet, "anymal_c_urdf", lambda: moved)
     assert str(tmp_path) in feet.foot_urdf("ball", cache=tmp_path / "cache").read_text()
     assert run_key(profile, Condition("ball", "oracle", 0), None)[1] == before
+
+
+def test_the_alpha_d_trend_is_the_least_squares_slope_per_doubling():
+    """The slope and its interval against NumPy's least squares and the textbook standard error
+    of a slope, on runs drawn with a known trend."""
+    import pandas as pd
+    from scipy import stats
+
+    from replicate.study.analysis import alpha_d_trend
+
+    rng = np.random.default_rng(3)
+    alpha = np.repeat([5.0, 10, 20, 35, 70, 140], 20)
+    roll = 4.0 - 0.5 * np.log2(alpha) + rng.normal(0, 0.8, len(alpha))
+    table = pd.DataFrame(
+        {"foot": "ball", "planner": "cnn", "alpha_d": alpha, "max_abs_roll_deg": roll}
+    )
+    base = pd.DataFrame(
+        {"foot": "ball", "planner": "baseline", "alpha_d": np.nan, "max_abs_roll_deg": [9.0]}
+    )
+    trend = alpha_d_trend(pd.concat([table, base]), "max_abs_roll_deg")
+    assert len(trend) == 1 and trend["runs"].iloc[0] == len(alpha)
+    x = np.log2(alpha)
+    design = np.stack([x, np.ones_like(x)], axis=1)
+    (slope, intercept), *_ = np.linalg.lstsq(design, roll, rcond=None)
+    residual = roll - design @ [slope, intercept]
+    se = np.sqrt(residual @ residual / (len(x) - 2) / ((x - x.mean()) ** 2).sum())
+    half = stats.t.ppf(0.975, len(x) - 2) * se
+    assert trend["slope"].iloc[0] == pytest.approx(slope)
+    assert trend["low"].iloc[0] == pytest.approx(slope - half)
+    assert trend["high"].iloc[0] == pytest.approx(slope + half)
+    assert trend["low"].iloc[0] < -0.5 < trend["high"].iloc[0]

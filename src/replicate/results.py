@@ -204,12 +204,45 @@ def _study(study: dict[str, Any]) -> str:
         return out + "; too few runs per arm for a detectable difference"
     return (
         out
-        + "; detectable difference in mean max |roll| at 80 % power: "
+        + "; detectable difference in mean max abs. roll at 80 % power: "
         + ", ".join(
             f"{r['foot']} {r['detectable_difference']:.2f} deg ({r['runs_per_arm']} runs per arm)"
             for r in detectable
         )
     )
+
+
+#: (measure, label, format) of the study's trend rows: the paper's two sides of the trade-off
+#: (the footholds' fit, the reference's pull), then tilt and speed.
+STUDY_TRENDS = (
+    ("step_j_e_touchdown", "J_e at touchdown [levels]", "+.2f"),
+    ("step_moved_share", "share moved > 3 cm", "+.3f"),
+    ("max_abs_roll_deg", "max abs. roll [deg]", "+.2f"),
+    ("mean_speed_mps", "speed [m/s]", "+.4f"),
+)
+
+
+def _study_trend(foot: str) -> Callable[[list[dict[str, Any]]], str]:
+    """Notebook 07's slopes per doubling of alpha_d of one foot, CNN then oracle."""
+
+    def render(trend: list[dict[str, Any]]) -> str:
+        parts = []
+        for planner in ("cnn", "oracle"):
+            cells = []
+            for measure, label, spec in STUDY_TRENDS:
+                row = [
+                    r
+                    for r in trend
+                    if (r["foot"], r["planner"], r["measure"]) == (foot, planner, measure)
+                ]
+                if not row:
+                    raise KeyError(f"{foot}.{planner}.{measure}")
+                r = row[0]
+                cells.append(f"{label} {_with_interval(r['slope'], (r['low'], r['high']), spec)}")
+            parts.append(f"{_PLANNERS[planner]} ({row[0]['runs']} runs): " + ", ".join(cells))
+        return "; ".join(parts)
+
+    return render
 
 
 def _pitch_roll(row: dict[str, Any]) -> str:
@@ -410,15 +443,27 @@ ROWS: tuple[Row, ...] = (
         "alpha_d trade-off, ours (CNN): max(max abs. roll, pitch), speed, runs crossed",
         ("06_platform_runs.platform.alpha_d_sweep",),
         _tradeoff,
-        "not plotted (Sec. III names the trade-off)",
+        "not plotted (Sec. IV-A names the trade-off)",
         "alpha_d in classes per metre; fewer seeds per point (platform_sweep_seeds)",
     ),
     Row(
         "alpha_d study (notebook 07): walks committed, smallest detectable difference",
         ("07_alpha_d_study.study",),
         _study,
-        "not measured (Sec. III names the trade-off)",
+        "not measured (Sec. IV-A names the trade-off)",
         "alpha_d 5-140 classes/m x 3 feet x CNN, oracle; baseline; 20 seeds per arm",
+    ),
+    *(
+        Row(
+            f"alpha_d study, {foot} feet: change per doubling of alpha_d (slope over log2 alpha_d)",
+            ("07_alpha_d_study.study.trend_per_doubling",),
+            _study_trend(foot),
+            "Sec. IV-A: a larger alpha_d follows the reference, a smaller one picks high-grip "
+            "footholds (not measured)",
+            "least squares over every run of alpha_d 5-140, 95 % t interval; the claim: J_e up, "
+            "moved share down",
+        )
+        for foot in ("ball", "flat", "soft")
     ),
     Row(
         "Speed, ours (CNN) vs baseline, ball feet [m/s]",
@@ -500,7 +545,8 @@ def provenance_problems(results: dict[str, Any]) -> list[str]:
 
 
 def render_results(results: dict[str, Any]) -> str:
-    """The markdown table of :data:`ROWS` from merged results."""
+    """The markdown table of :data:`ROWS` from merged results; a row of a notebook the results
+    have no section of is left out, one whose key is missing shows "not run"."""
     lines = [
         f"# Results: `{results.get('profile', '?')}` profile against the paper",
         "",
@@ -512,6 +558,8 @@ def render_results(results: dict[str, Any]) -> str:
         "| --- | --- | --- | --- |",
     ]
     for row in ROWS:
+        if not any(key.split(".", 1)[0] in results for key in row.keys):
+            continue  # a profile that does not run this row's notebook at all (the study)
         lines.append(f"| {row.what} | {ours(row, results)} | {row.paper} | {row.note} |")
     seconds = results.get("notebook_seconds", {})
     if seconds:
@@ -817,41 +865,112 @@ def render_readme_summary(results: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def readme_block(text: str) -> str:
-    """The text between the README's markers; ``ValueError`` if they are missing."""
+def readme_block(text: str, markers: tuple[str, str] = (README_BEGIN, README_END)) -> str:
+    """The text between the README's markers (the default profile's block, or ``markers``);
+    ``ValueError`` if they are missing."""
+    begin, end_marker = markers
     try:
-        start = text.index(README_BEGIN) + len(README_BEGIN)
-        end = text.index(README_END, start)
+        start = text.index(begin) + len(begin)
+        end = text.index(end_marker, start)
     except ValueError:
-        raise ValueError(f"README lacks the lines {README_BEGIN!r} ... {README_END!r}") from None
+        raise ValueError(f"README lacks the lines {begin!r} ... {end_marker!r}") from None
     return text[start:end].strip("\n") + "\n"
 
 
-def refresh_readme(results: dict[str, Any], readme: Path) -> bool:
-    """Rewrite the README's generated block from ``results``; only the block changes. Returns
-    whether the file changed (False, too, when it has no markers: nothing to refresh)."""
-    if not readme.is_file():
+def refresh_readme(results: dict[str, Any], readme: Path, profile: str = README_PROFILE) -> bool:
+    """Rewrite the README's generated block of ``profile`` (:data:`README_BLOCKS`) from
+    ``results``; only the block changes. Returns whether the file changed (False, too, when it
+    has no markers or the profile no block: nothing to refresh)."""
+    if not readme.is_file() or profile not in README_BLOCKS:
         return False
+    begin, end_marker, render = README_BLOCKS[profile]
     text = readme.read_text()
     try:
-        old = readme_block(text)
+        old = readme_block(text, (begin, end_marker))
     except ValueError:
         return False
-    new = render_readme_summary(results)
+    new = render(results)
     if new == old:
         return False
-    start = text.index(README_BEGIN) + len(README_BEGIN)
-    end = text.index(README_END, start)
+    start = text.index(begin) + len(begin)
+    end = text.index(end_marker, start)
     atomic_write_bytes(readme, (text[:start] + "\n" + new + text[end:]).encode())
     return True
 
 
+#: The study's README block: notebook 07's trends, from the committed ``study`` results.
+README_STUDY_BEGIN = "<!-- study:begin (generated from figures/study/results.json; do not edit) -->"
+README_STUDY_END = "<!-- study:end -->"
+README_STUDY_PROFILE = "study"
+
+
+def render_readme_study(results: dict[str, Any]) -> str:
+    """The README's study block: walks committed, and per foot and planner the change per
+    doubling of alpha_d of each :data:`STUDY_TRENDS` measure with its 95 % interval, the smallest
+    detectable difference in mean max |roll| beside it."""
+    key = "07_alpha_d_study.study"
+    lines = [
+        f"Generated from [`results.json`](figures/{README_STUDY_PROFILE}/results.json) of the "
+        f"committed study by `replicate.results` (`make study` refreshes it): "
+        + _cells(
+            lambda: [
+                f"{lookup(results, key + '.walks')} of "
+                f"{lookup(results, key + '.walks_planned')} walks committed"
+            ],
+            1,
+        )[0]
+        + ". Change per doubling of alpha_d (least-squares slope over log2 alpha_d of every run "
+        "of alpha_d 5-140), 95 % interval; an interval that holds zero is no trend.",
+        "",
+    ]
+
+    def cells(foot: str, planner: str) -> list[str]:
+        trend = lookup(results, key + ".trend_per_doubling")
+        out = []
+        for measure, _, spec in STUDY_TRENDS:
+            r = [
+                t
+                for t in trend
+                if (t["foot"], t["planner"], t["measure"]) == (foot, planner, measure)
+            ]
+            if not r:
+                raise KeyError(measure)
+            out.append(_with_interval(r[0]["slope"], (r[0]["low"], r[0]["high"]), spec))
+        detectable = [
+            d["detectable_difference"]
+            for d in lookup(results, key + ".detectable_max_abs_roll_deg")
+            if d["foot"] == foot
+        ]
+        known = [d for d in detectable if d is not None and d == d]  # None / NaN: too few runs
+        out.append(f"{known[0]:.2f} deg" if known else "n/a")
+        return out
+
+    header = [
+        "feet",
+        "planner",
+        *(label for _, label, _ in STUDY_TRENDS),
+        "detectable difference, max abs. roll",
+    ]
+    rows = [
+        [foot, _PLANNERS[planner], *_cells(lambda f=foot, p=planner: cells(f, p), 5)]
+        for foot in _FEET
+        for planner in ("cnn", "oracle")
+    ]
+    return "\n".join([*lines, *_table(header, rows)]) + "\n"
+
+
+#: profile -> (begin marker, end marker, render) of each generated README block.
+README_BLOCKS: dict[str, tuple[str, str, Callable[[dict[str, Any]], str]]] = {
+    README_PROFILE: (README_BEGIN, README_END, render_readme_summary),
+    README_STUDY_PROFILE: (README_STUDY_BEGIN, README_STUDY_END, render_readme_study),
+}
+
+
 def write_results_md(profile_name: str, root: Path | None = None) -> Path:
-    """Render ``figures/<profile>/results.md`` from its ``results.json``; for the ``default``
-    profile also refresh the README's generated block (:func:`refresh_readme`)."""
+    """Render ``figures/<profile>/results.md`` from its ``results.json``; for the ``default`` and
+    ``study`` profiles also refresh the README's generated block (:func:`refresh_readme`)."""
     folder = figures_dir(profile_name, root)
     results = read_json(folder / "results.json")
     path = atomic_write_bytes(folder / RESULTS_MD, render_results(results).encode())
-    if profile_name == README_PROFILE:
-        refresh_readme(results, (root or project_root()) / README)
+    refresh_readme(results, (root or project_root()) / README, profile_name)
     return path

@@ -2,7 +2,7 @@
 measure over the runs with its 95 % interval; the baseline (no distance term) as one band per
 foot; and the smallest difference in a mean the study can detect at 80 % power.
 
-The paper names the trade-off (Sec. V: "by increasing alpha_d the robot tends to follow the
+The paper names the trade-off (Sec. IV-A: "by increasing alpha_d the robot tends to follow the
 reference pose more accurately, and by decreasing alpha_d the robot neglects the reference pose
 and focuses on selecting high-grip footholds") and never measures it; these are its measures:
 max |roll| and |pitch| (moving average over distance, as in Figs. 11 and 14), the mean analytic
@@ -156,4 +156,31 @@ def against_baseline(table: pd.DataFrame, measure: str = "max_abs_roll_deg") -> 
                     "high": high,
                 }
             )
+    return pd.DataFrame(rows)
+
+
+def alpha_d_trend(table: pd.DataFrame, measure: str = "max_abs_roll_deg") -> pd.DataFrame:
+    """Per foot and planner with a distance term: the least-squares slope of ``measure`` over
+    the runs against ``log2(alpha_d)``, that is, the change of the measure per doubling of
+    alpha_d, with its 95 % interval (Student t, ``n - 2`` degrees of freedom, runs as samples).
+
+    One number for the trade-off the paper names, over every run of the six alpha_d values:
+    a positive slope of ``step_j_e_touchdown`` says a larger alpha_d takes footholds that fit the
+    foot worse; a negative slope of ``step_moved_share`` that it keeps closer to the nominals."""
+    if measure not in table:
+        return pd.DataFrame()
+    rows = []
+    aware = table[(table["planner"] != "baseline") & table[measure].notna()]
+    for (foot, planner), group in aware.groupby(["foot", "planner"]):
+        x = np.log2(group["alpha_d"].to_numpy(dtype=float))
+        y = group[measure].to_numpy(dtype=float)
+        row = {"foot": foot, "planner": planner, "measure": measure, "runs": len(y)}
+        if len(y) < 3 or np.ptp(x) == 0:
+            rows.append(row | {"slope": math.nan, "low": math.nan, "high": math.nan})
+            continue
+        fit = stats.linregress(x, y)
+        half = stats.t.ppf(0.975, len(y) - 2) * fit.stderr
+        rows.append(
+            row | {"slope": float(fit.slope), "low": fit.slope - half, "high": fit.slope + half}
+        )
     return pd.DataFrame(rows)
