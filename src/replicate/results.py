@@ -222,24 +222,40 @@ STUDY_TRENDS = (
 )
 
 
+def _slope(row: dict[str, Any], spec: str) -> str:
+    """A trend's slope with its interval, or "n/a" when it has none (fewer than three runs or one
+    alpha_d: NaN, stored as null)."""
+    slope = row.get("slope")
+    if slope is None or slope != slope:
+        return "n/a"
+    return _with_interval(slope, (row.get("low"), row.get("high")), spec)
+
+
+def _study_planners(trend: list[dict[str, Any]]) -> list[str]:
+    """The planners with a distance term that the study's trends cover, CNN first."""
+    return [p for p in ("cnn", "oracle") if any(r["planner"] == p for r in trend)]
+
+
+def _trend_row(trend: list[dict[str, Any]], foot: str, planner: str, measure: str) -> dict:
+    """A trend's row, or an empty one ("n/a") when the study's table lacks that measure."""
+    rows = [r for r in trend if (r["foot"], r["planner"], r["measure"]) == (foot, planner, measure)]
+    return rows[0] if rows else {"runs": 0}
+
+
 def _study_trend(foot: str) -> Callable[[list[dict[str, Any]]], str]:
     """Notebook 07's slopes per doubling of alpha_d of one foot, CNN then oracle."""
 
     def render(trend: list[dict[str, Any]]) -> str:
         parts = []
-        for planner in ("cnn", "oracle"):
-            cells = []
+        for planner in _study_planners(trend):
+            cells, runs = [], 0
             for measure, label, spec in STUDY_TRENDS:
-                row = [
-                    r
-                    for r in trend
-                    if (r["foot"], r["planner"], r["measure"]) == (foot, planner, measure)
-                ]
-                if not row:
-                    raise KeyError(f"{foot}.{planner}.{measure}")
-                r = row[0]
-                cells.append(f"{label} {_with_interval(r['slope'], (r['low'], r['high']), spec)}")
-            parts.append(f"{_PLANNERS[planner]} ({row[0]['runs']} runs): " + ", ".join(cells))
+                r = _trend_row(trend, foot, planner, measure)
+                runs = max(runs, r["runs"])
+                cells.append(f"{label} {_slope(r, spec) if r['runs'] else 'n/a'}")
+            parts.append(f"{_PLANNERS[planner]} ({runs} runs): " + ", ".join(cells))
+        if not parts:
+            raise KeyError(f"{foot}: no trend")
         return "; ".join(parts)
 
     return render
@@ -928,14 +944,8 @@ def render_readme_study(results: dict[str, Any]) -> str:
         trend = lookup(results, key + ".trend_per_doubling")
         out = []
         for measure, _, spec in STUDY_TRENDS:
-            r = [
-                t
-                for t in trend
-                if (t["foot"], t["planner"], t["measure"]) == (foot, planner, measure)
-            ]
-            if not r:
-                raise KeyError(measure)
-            out.append(_with_interval(r[0]["slope"], (r[0]["low"], r[0]["high"]), spec))
+            r = _trend_row(trend, foot, planner, measure)
+            out.append(_slope(r, spec) if r["runs"] else "n/a")
         detectable = [
             d["detectable_difference"]
             for d in lookup(results, key + ".detectable_max_abs_roll_deg")
@@ -951,10 +961,14 @@ def render_readme_study(results: dict[str, Any]) -> str:
         *(label for _, label, _ in STUDY_TRENDS),
         "detectable difference, max abs. roll",
     ]
+    try:
+        planners = _study_planners(lookup(results, key + ".trend_per_doubling"))
+    except KeyError:
+        planners = []
     rows = [
         [foot, _PLANNERS[planner], *_cells(lambda f=foot, p=planner: cells(f, p), 5)]
         for foot in _FEET
-        for planner in ("cnn", "oracle")
+        for planner in planners or ("cnn", "oracle")
     ]
     return "\n".join([*lines, *_table(header, rows)]) + "\n"
 
