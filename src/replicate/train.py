@@ -313,6 +313,9 @@ def recalibrate_batchnorm(
         m.momentum = None  # cumulative average
     passes = 0
     model.train()
+    for m in model.modules():  # the statistics of the network as evaluated: no dropout
+        if isinstance(m, torch.nn.Dropout):
+            m.eval()
     try:
         with torch.no_grad():
             for x, f in inputs:
