@@ -239,6 +239,36 @@ def test_readme_study_block_is_the_committed_study():
     assert block == render_readme_study(results)
 
 
+def test_readme_prose_on_the_study_is_the_committed_study():
+    """Every claim of README's paragraph on the alpha_d study, against the committed
+    ``figures/study/results.json`` (rewrite the paragraph when a rerun of notebook 07 fails it)."""
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert "both sides of the trade-off, for every foot and both planners" in readme
+    study = json.loads((ROOT / "figures" / "study" / "results.json").read_text())
+    study = study["07_alpha_d_study"]["study"]
+    trend = {(r["foot"], r["planner"], r["measure"]): r for r in study["trend_per_doubling"]}
+    for foot in ("ball", "flat", "soft"):
+        for planner in ("cnn", "oracle"):
+            assert trend[foot, planner, "step_j_e_touchdown"]["low"] > 0
+            assert trend[foot, planner, "step_moved_share"]["high"] < 0
+            roll = trend[foot, planner, "max_abs_roll_deg"]
+            if foot == "ball":
+                assert roll["low"] < 0 < roll["high"]
+            else:
+                assert roll["high"] < 0 and trend[foot, planner, "mean_speed_mps"]["low"] > 0
+    for arm in study["summary"]:
+        if arm["planner"] == "baseline":
+            continue
+        share = arm["crossed"] / arm["runs"]
+        if arm["foot"] in ("flat", "soft") and arm["alpha_d"] in (5.0, 10.0):
+            assert share < 0.5, arm
+        if arm["alpha_d"] >= 35:
+            if (arm["foot"], arm["planner"], arm["alpha_d"]) == ("flat", "oracle", 35.0):
+                assert (arm["crossed"], arm["runs"]) == (16, 20) and "16 of 20" in readme
+            else:
+                assert share >= 0.9, arm
+
+
 def test_readme_prose_on_the_networks_errors_is_the_committed_confusion_matrix():
     """README's "about two thirds of the squared test error is at the feasibility border" and
     "9 % for the released model", against the committed confusion matrices (issue 27's metric;
