@@ -347,10 +347,8 @@ def main() -> None:
     if args.budget == "full":
         for name in names:  # the datasets of label changes first, two processes each
             dataset_for(LEVERS[name][1].get("dataset", {}), out)
-        # a recalibration reuses another lever's runs: train those first
-        names.sort(key=lambda n: "from" in LEVERS[n][1])
     jobs = [(args.budget, n, s, str(out)) for s in args.seeds for n in names]
-    with ProcessPoolExecutor(args.workers) as pool:
+    with ProcessPoolExecutor(args.workers) as pool:  # a recalibration reuses another's runs
         first = [pool.submit(run, *job) for job in jobs if "from" not in _spec(*job[:2])]
         for f in first:
             f.result()
