@@ -289,6 +289,25 @@ def test_readme_prose_on_the_networks_errors_is_the_committed_confusion_matrix()
     assert f"{share * 100:.0f} % for the released" in readme
 
 
+def test_readme_prose_on_the_planners_offline_is_the_committed_results():
+    """README's "the CNN planner puts each foot where ... `J_e` is lower than at the point-contact
+    baseline's choice, for ball, flat and soft feet", "the exact oracle ... bounds what the
+    network could reach" (mean J_e per foot, notebook 05) and "the foothold regret ... is zero on
+    most test patches, and the chosen cell is the optimum's" (the regret table), against the
+    committed ``figures/default/results.json``."""
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert "is lower than at the point-contact baseline's choice, for ball, flat and soft" in readme
+    assert "is zero on most test patches, and the chosen cell is the optimum's" in readme
+    results = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
+    offline = results["05_rmse_heatmap"]["offline"]
+    regret = results["05_rmse_heatmap"]["network"]["regret"]
+    for foot in ("ball", "flat", "soft"):
+        j_e = {planner: offline[planner][foot]["J_e_mean"] for planner in offline}
+        assert j_e["oracle"] <= j_e["cnn"] < j_e["baseline"], (foot, j_e)
+        assert regret[foot]["zero-regret share"] > 0.5, foot
+        assert regret[foot]["median distance [m]"] == 0.0, foot
+
+
 def test_reference_files_are_in_the_repository_and_a_missing_one_is_named(tmp_path, monkeypatch):
     monkeypatch.delenv("REPLICATE_REFERENCE", raising=False)
     assert reference_dir(ROOT) == ROOT / "reference"
