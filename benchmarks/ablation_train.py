@@ -24,6 +24,13 @@ profile's ``regret_patches`` test patches, the mean foothold regret of the CNN's
 alpha_d 35/m) and the share of choices within 3 cm of the workspace border (the CNN's and the
 labels' own). Writes ``ablation_train.md`` (both budgets, every variant's mean over its seeds and
 the seeds' range) and ``ablation_train.json`` into ``--out``. One thread per run.
+
+    python benchmarks/ablation_train.py --publish [--out data/ablation]
+
+trains nothing: it writes the full-budget runs found under ``--out`` to the committed
+``figures/default/ablation_train_full.json`` and their table into
+``figures/default/ablation_train.md`` between :data:`PUBLISHED_BLOCK`'s markers
+(``tests/test_repository.py`` checks that the two agree).
 """
 
 from __future__ import annotations
@@ -334,6 +341,113 @@ def table(results: list[dict], budget: str) -> list[str]:
     return lines
 
 
+#: The markers of the generated full-budget table in the committed ``ablation_train.md``.
+PUBLISHED_BLOCK = (
+    "<!-- full-budget:begin (benchmarks/ablation_train.py --publish; do not edit) -->",
+    "<!-- full-budget:end -->",
+)
+
+
+#: Ball, flat and soft feet on this many test patches: the labels at the feasibility border.
+BORDER_PATCHES = 200
+
+
+def labels_at_the_border(dataset: Path, patches: int = BORDER_PATCHES) -> dict:
+    """What a dataset's labels do at the feasibility border, for the ball, flat and soft feet on
+    its first ``patches`` test patches: the infeasible share of the cells, the share that is
+    feasible with an infeasible 4-neighbour (the border), and at those cells the class step up to
+    the infeasible class (``n_classes - 1`` minus the cell's class: its mean, and the share >= 8
+    classes, which eq. 13 prices at >= 64 a miss)."""
+    from replicate.foot import PRESETS
+    from replicate.rebalance import read_classes
+    from replicate.shards import Dataset
+
+    data = Dataset(dataset)
+    table, _ = read_classes(dataset, data.metadata["config_key"])
+    feet = {name: (f.cp, f.cr) for name, f in PRESETS.items()}
+    _, labels = data.patches("test", patches, feet)
+    infeasible, border, steps = [], [], []
+    for name in feet:
+        classes = table.to_classes(labels[name])
+        out = classes == table.n_classes - 1
+        near = np.zeros_like(out)
+        near[:, 1:] |= out[:, :-1]
+        near[:, :-1] |= out[:, 1:]
+        near[:, :, 1:] |= out[:, :, :-1]
+        near[:, :, :-1] |= out[:, :, 1:]
+        edge = near & ~out
+        infeasible.append(out.mean())
+        border.append(edge.mean())
+        steps.append(table.n_classes - 1 - classes[edge])
+    steps = np.concatenate(steps)
+    return {
+        "infeasible_share": float(np.mean(infeasible)),
+        "border_share": float(np.mean(border)),
+        "step_to_infeasible_mean": float(steps.mean()),
+        "step_to_infeasible_ge_8": float(np.mean(steps >= 8)),
+    }
+
+
+#: The columns of the labels' table: key -> header.
+LABEL_COLUMNS = {
+    "infeasible_share": "infeasible cells",
+    "border_share": "border cells",
+    "step_to_infeasible_mean": "mean step to infeasible [classes]",
+    "step_to_infeasible_ge_8": "steps >= 8 classes",
+}
+
+
+def label_table(labels: dict[str, dict]) -> list[str]:
+    """The markdown table of :func:`labels_at_the_border` per dataset (margin ramp)."""
+    lines = [
+        f"The labels at the feasibility border (ball, flat and soft feet, {BORDER_PATCHES} test "
+        "patches of each dataset; a border cell is feasible with an infeasible 4-neighbour):",
+        "",
+        "| dataset | " + " | ".join(LABEL_COLUMNS.values()) + " |",
+        "|" + " --- |" * (len(LABEL_COLUMNS) + 1),
+    ]
+    for name, row in labels.items():
+        lines.append(f"| {name} | " + " | ".join(f"{row[k]:.3f}" for k in LABEL_COLUMNS) + " |")
+    return lines
+
+
+def published_block(results: list[dict], labels: dict[str, dict] | None = None) -> str:
+    """The committed markdown of the full-budget runs: :func:`table` (and :func:`label_table`)
+    between the markers."""
+    extra = ["", *label_table(labels)] if labels else []
+    return "\n".join([PUBLISHED_BLOCK[0], *table(results, "full"), *extra, PUBLISHED_BLOCK[1]])
+
+
+def publish(results: list[dict], folder: Path, out: Path) -> None:
+    """Write the full-budget ``results`` and the labels at the border of each lever's dataset to
+    ``folder/ablation_train_full.json`` and replace the generated block of
+    ``folder/ablation_train.md`` (appended when the file has none)."""
+    from replicate.storage import atomic_write_bytes, atomic_write_json
+
+    full = sorted(
+        (r for r in results if r["budget"] == "full"), key=lambda r: (r["variant"], r["seed"])
+    )
+    if not full:
+        raise SystemExit("no full-budget run under --out to publish")
+    labels = {}
+    for _, spec in LEVERS.values():
+        overrides = spec.get("dataset", {})
+        key = ", ".join(f"{k} {v}" for k, v in overrides.items()) or "default"
+        if key not in labels:
+            labels[key] = labels_at_the_border(dataset_for(overrides, out))
+    atomic_write_json(folder / "ablation_train_full.json", {"runs": full, "labels": labels})
+    md = folder / "ablation_train.md"
+    text = md.read_text() if md.is_file() else ""
+    begin, end = PUBLISHED_BLOCK
+    block = published_block(full, labels)
+    if begin in text:
+        head, rest = text.split(begin, 1)
+        text = head + block + rest.split(end, 1)[1]
+    else:
+        text = text.rstrip("\n") + "\n\n" + block + "\n"
+    atomic_write_bytes(md, text.encode())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--budget", choices=("short", "full"), default="full")
@@ -341,8 +455,21 @@ def main() -> None:
     parser.add_argument("--only", nargs="*", default=None)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="data/ablation")
+    parser.add_argument(
+        "--publish",
+        action="store_true",
+        help="train nothing: publish the full-budget runs under --out to figures/default/",
+    )
     args = parser.parse_args()
     out = Path(args.out)
+    if args.publish:
+        from replicate.paths import figures_dir
+
+        found = sorted(out.glob("full/*/seed_*/metrics.json"))
+        results = [json.loads(p.read_text()) for p in found]
+        publish(results, figures_dir("default"), out)
+        print((figures_dir("default") / "ablation_train.md").read_text())
+        return
     names = args.only or list(VARIANTS if args.budget == "short" else LEVERS)
     if args.budget == "full":
         for name in names:  # the datasets of label changes first, two processes each

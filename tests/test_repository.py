@@ -308,6 +308,40 @@ def test_readme_prose_on_the_planners_offline_is_the_committed_results():
         assert regret[foot]["median distance [m]"] == 0.0, foot
 
 
+def _ablation_module(monkeypatch):
+    """``benchmarks/ablation_train.py`` as a module (its one-thread setting undone afterwards)."""
+    import importlib.util
+
+    from replicate.environ import ONE_THREAD
+
+    for name in ONE_THREAD:  # restored at teardown: the import sets them for its own process
+        monkeypatch.setenv(name, os.environ.get(name, ""))
+    spec = importlib.util.spec_from_file_location(
+        "ablation_train", ROOT / "benchmarks" / "ablation_train.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_full_budget_ablation_table_is_its_committed_runs(monkeypatch):
+    """``figures/default/ablation_train.md``'s full-budget table is the render of the committed
+    ``ablation_train_full.json`` (``benchmarks/ablation_train.py --publish`` writes both), and
+    every lever of the script is in it, each trained run at the ``default`` budget."""
+    from replicate.train import TrainConfig
+
+    ablation = _ablation_module(monkeypatch)
+    folder = ROOT / "figures" / "default"
+    committed = json.loads((folder / "ablation_train_full.json").read_text())
+    runs = committed["runs"]
+    block = ablation.published_block(runs, committed["labels"])
+    assert block in (folder / "ablation_train.md").read_text()
+    assert {r["variant"] for r in runs} == set(ablation.LEVERS)
+    steps = TrainConfig.from_profile("default").train_steps
+    assert all(r["budget"] == "full" and r["train_steps"] == steps for r in runs)
+    assert len({(r["variant"], r["seed"]) for r in runs}) == len(runs)
+
+
 def test_reference_files_are_in_the_repository_and_a_missing_one_is_named(tmp_path, monkeypatch):
     monkeypatch.delenv("REPLICATE_REFERENCE", raising=False)
     assert reference_dir(ROOT) == ROOT / "reference"
