@@ -420,8 +420,8 @@ def published_block(results: list[dict], labels: dict[str, dict] | None = None) 
 
 def publish(results: list[dict], folder: Path, out: Path) -> None:
     """Write the full-budget ``results`` and the labels at the border of each lever's dataset to
-    ``folder/ablation_train_full.json`` and replace the generated block of
-    ``folder/ablation_train.md`` (appended when the file has none)."""
+    ``ablation_train_full.json`` in ``folder`` and replace the generated block of the
+    ``ablation_train.md`` there (appended when the file has none)."""
     from replicate.storage import atomic_write_bytes, atomic_write_json
 
     full = sorted(
