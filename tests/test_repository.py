@@ -342,6 +342,43 @@ def test_the_full_budget_ablation_table_is_its_committed_runs(monkeypatch):
     assert len({(r["variant"], r["seed"]) for r in runs}) == len(runs)
 
 
+def test_readme_prose_on_the_ablation_is_the_committed_runs():
+    """Every claim of README's sentences on the full-budget ablation (issue 27), against the
+    committed ``figures/default/ablation_train_full.json`` (rewrite them when a rerun fails it)."""
+    import numpy as np
+
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert "none brings the test RMSE to 1.2 or every foot below 1.4" in readme
+    assert "The distance term at 0.05 scored the lowest RMSE" in readme
+    committed = json.loads((ROOT / "figures" / "default" / "ablation_train_full.json").read_text())
+    runs = {}
+    for run in committed["runs"]:
+        runs.setdefault(run["variant"].split(":")[0], {})[run["seed"]] = run
+
+    def mean(variant: str, key: str) -> float:
+        return float(np.mean([r[key] for r in runs[variant].values()]))
+
+    assert all(r["rmse"] > 1.2 for seeds in runs.values() for r in seeds.values())
+    for variant in runs:
+        assert max(mean(variant, "worst_trained_rmse"), mean(variant, "worst_unseen_rmse")) > 1.4
+    default, distance = runs["default"], runs["distance term 0.05"]
+    assert len(default) >= 2 and len(distance) >= 2
+    assert min(runs, key=lambda v: mean(v, "rmse")) == "distance term 0.05"
+    assert max(r["rmse"] for r in distance.values()) < min(r["rmse"] for r in default.values())
+    for key in ("border_error_share", "regret_mean"):
+        assert mean("distance term 0.05", key) < mean("default", key)
+    assert mean("equal class weights", "infeasible_recall") > mean("default", "infeasible_recall")
+    assert mean("equal class weights", "feasible_rmse") > mean("default", "feasible_rmse")
+    recalibrated = runs["default + BatchNorm recalibration (200 batches)"]
+    assert len(recalibrated) >= 2
+    assert all(recalibrated[s]["rmse"] > default[s]["rmse"] for s in recalibrated)
+    labels = committed["labels"]
+    for ramp, variant in (("0.04", "margin ramp 4 cm"), ("0.08", "margin ramp 8 cm")):
+        step = labels[f"margin_scale {ramp}"]["step_to_infeasible_mean"]
+        assert abs(step - labels["default"]["step_to_infeasible_mean"]) < 0.5
+        assert mean(variant, "border_error_share") >= mean("default", "border_error_share")
+
+
 def test_reference_files_are_in_the_repository_and_a_missing_one_is_named(tmp_path, monkeypatch):
     monkeypatch.delenv("REPLICATE_REFERENCE", raising=False)
     assert reference_dir(ROOT) == ROOT / "reference"
