@@ -373,6 +373,9 @@ def test_readme_prose_on_the_ablation_is_the_committed_runs():
     assert len(recalibrated) >= 2
     assert all(recalibrated[s]["rmse"] > default[s]["rmse"] for s in recalibrated)
     labels = committed["labels"]
+    border = labels["default"]
+    assert f"on average {border['step_to_infeasible_mean']:.1f} classes below" in readme
+    assert f"({100 * border['step_to_infeasible_ge_8']:.0f} % of those cells 8 or more" in readme
     for ramp, variant in (("0.04", "margin ramp 4 cm"), ("0.08", "margin ramp 8 cm")):
         step = labels[f"margin_scale {ramp}"]["step_to_infeasible_mean"]
         assert abs(step - labels["default"]["step_to_infeasible_mean"]) < 0.5
