@@ -105,7 +105,9 @@ VARIANTS = {
 #: full budget: name -> (run folder, {"train": overrides of the default profile's training,
 #: "dataset": overrides of its dataset (a label change), "recalibrate": BatchNorm passes after
 #: training (0: none), "from": the folder whose trained runs are recalibrated instead of
-#: training anew}).
+#: training anew}). Every lever is measured against the profile as it was before issue 27
+#: adopted the distance term at 0.05 (:data:`FULL_BASE`), so the committed runs stay reproducible.
+FULL_BASE = {"distance_loss": 0.01}
 DEFAULT_LEVER = "default: eq. 12 weights, distance 0.01, margin ramp 2 cm"
 LEVERS = {
     DEFAULT_LEVER: ("default", {}),
@@ -287,6 +289,7 @@ def run(budget: str, name: str, seed: int, out: str) -> dict:
         }
     else:
         folder_name, spec = LEVERS[name]
+        spec = {**spec, "train": {**FULL_BASE, **spec.get("train", {})}}
         budget_fields = {}
     root = Path(out)
     config = replace(

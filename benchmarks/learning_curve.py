@@ -46,7 +46,8 @@ def main() -> None:
     from replicate.paths import dataset_dir
     from replicate.train import TrainConfig
 
-    profile = replace(TrainConfig.from_profile("default"), train_minutes=0.0)
+    # the committed curve's configuration: the distance term at 0.01 (default's before issue 27)
+    profile = replace(TrainConfig.from_profile("default"), train_minutes=0.0, distance_loss=0.01)
     with ProcessPoolExecutor(2) as pool:
         futures = {
             (s, seed): pool.submit(

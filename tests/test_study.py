@@ -207,15 +207,40 @@ def _study(root: Path, *args: str) -> subprocess.Popen:
     )
 
 
-def _loopback(*args: str) -> None:
+def _loopback(*args: str) -> subprocess.CompletedProcess:
+    """``python -m replicate.study.loopback`` with ``args``; a failure raises with Ray's output."""
     env = os.environ | {"RAY_USAGE_STATS_ENABLED": "0"}
-    subprocess.run(
+    done = subprocess.run(
         [sys.executable, "-m", "replicate.study.loopback", *args],
         env=env,
-        check=True,
         capture_output=True,
+        text=True,
         timeout=180,
     )
+    if done.returncode != 0:
+        raise RuntimeError(
+            f"loopback {' '.join(args)} exited {done.returncode}:\n{done.stdout}\n{done.stderr}"
+        )
+    return done
+
+
+def _start_head(temp_dir: Path, tries: int = 3) -> int:
+    """Start the head node on a free port, on another one when Ray cannot start there (the
+    port found free can be taken before Ray binds it: a race, not the code under test); the
+    last failure raises with Ray's output. Returns the port."""
+    for attempt in range(tries):
+        port = _free_port()
+        try:
+            _loopback(
+                "start", "--head", "--port", str(port), "--num-cpus", "1", f"--temp-dir={temp_dir}"
+            )
+            return port
+        except RuntimeError:
+            _stop(temp_dir)
+            if attempt == tries - 1:
+                raise
+            time.sleep(2.0)
+    raise AssertionError("unreachable")
 
 
 def _same_walk(a: Path, b: Path, stem: str) -> None:
@@ -262,12 +287,9 @@ def test_a_study_on_a_two_node_loopback_cluster_survives_a_killed_worker(tmp_pat
     assert "1 of 4 walks done" in output, output
 
     # 2. Two nodes of one cluster on loopback; the study joins it, one walk's worker is killed.
-    port = _free_port()
     temp_dir = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # short: Ray's socket paths
     try:
-        _loopback(
-            "start", "--head", "--port", str(port), "--num-cpus", "1", f"--temp-dir={temp_dir}"
-        )
+        port = _start_head(temp_dir)
         _loopback("start", "--address", f"127.0.0.1:{port}", "--num-cpus", "1")
         cluster = _cluster(temp_dir)
         assert len([p for p in cluster if "raylet" in Path(f"/proc/{p}/cmdline").read_text()]) >= 2

@@ -63,7 +63,7 @@ class Profile:
     early_stopping_patience: int = 0  # [validations] without improvement; 0 = off (fixed budget)
     train_minutes: float = 50.0  # [min] safety net only: stops a too-slow run and warns loudly
     ordinal_loss: bool = True  # multiply the loss by |argmax - label| + 1 (authors' code)
-    distance_loss: float = 0.01  # lambda of the expected squared class distance (paper: 0)
+    distance_loss: float = 0.05  # lambda of the expected squared class distance (paper: 0)
     class_weighting: str = "eq12"  # eq. 12's class weights, or "equal" (an ablation)
     dropout: float = 0.0  # element-wise encoder dropout (Table II: 0.3; the authors' runs: none)
     channels_last: bool = True  # NHWC convolutions (faster on this CPU, benchmarks/bench_train.py)
@@ -136,6 +136,7 @@ STUDY = replace(
     platform_alpha_d_sweep="5,10,20,70,140",
     platform_sweep_seeds=20,
     platform_network="default",
+    distance_loss=0.01,  # the adopted network's (default's before issue 27 moved it to 0.05)
 )
 PAPER = replace(
     DEFAULT,
