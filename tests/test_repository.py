@@ -14,6 +14,7 @@ from conftest import ROOT
 
 import replicate.paper
 from replicate.paths import reference_dir, reference_file
+from replicate.profiles import get_profile
 from replicate.results import README_BEGIN, readme_block, render_readme_summary
 
 THIS = Path(__file__).resolve()
@@ -271,8 +272,8 @@ def test_readme_prose_on_the_study_is_the_committed_study():
 
 def test_readme_prose_on_the_networks_errors_is_the_committed_confusion_matrix():
     """README's "about two thirds of the squared test error is at the feasibility border" and
-    "9 % for the released model", against the committed confusion matrices (issue 27's metric;
-    results.json records it from notebook 05's next run)."""
+    "9 % for the released model", against the committed confusion matrices and results.json's
+    ``network.test.border_error_share`` (issue 27's metric)."""
     import numpy as np
     import pandas as pd
 
@@ -287,23 +288,38 @@ def test_readme_prose_on_the_networks_errors_is_the_committed_confusion_matrix()
     )
     share = metrics_from_confusion(released).border_error_share
     assert f"{share * 100:.0f} % for the released" in readme
+    # the same metrics as results.json records them (notebook 05), and "On the feasible cells the
+    # network is about half as often exactly right as the released model"
+    network = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
+    network = network["05_rmse_heatmap"]["network"]
+    assert 0.60 <= network["test"]["border_error_share"] <= 0.72
+    assert round(network["released"]["border_error_share"] * 100) == round(share * 100)
+    assert "about half as often exactly right as the released model" in readme
+    ratio = network["test"]["feasible_accuracy"] / network["released"]["feasible_accuracy"]
+    assert 0.4 <= ratio <= 0.6, ratio
 
 
 def test_readme_prose_on_the_planners_offline_is_the_committed_results():
     """README's "the CNN planner puts each foot where ... `J_e` is lower than at the point-contact
-    baseline's choice, for ball, flat and soft feet", "the exact oracle ... bounds what the
-    network could reach" (mean J_e per foot, notebook 05) and "the foothold regret ... is zero on
-    most test patches, and the chosen cell is the optimum's" (the regret table), against the
-    committed ``figures/default/results.json``."""
+    baseline's choice, for ball, flat and soft feet", "the exact oracle ... does better still for
+    ball and flat feet; for soft feet the CNN's mean J_e is no higher than the oracle's" (mean J_e
+    per foot, notebook 05) and "the foothold regret ... is zero on most test patches, and the
+    chosen cell is the optimum's" (the regret table), against the committed
+    ``figures/default/results.json``."""
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert "is lower than at the point-contact baseline's choice, for ball, flat and soft" in readme
+    assert "does better still for ball and flat feet; for soft feet the CNN's mean" in readme
     assert "is zero on most test patches, and the chosen cell is the optimum's" in readme
     results = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
     offline = results["05_rmse_heatmap"]["offline"]
     regret = results["05_rmse_heatmap"]["network"]["regret"]
     for foot in ("ball", "flat", "soft"):
         j_e = {planner: offline[planner][foot]["J_e_mean"] for planner in offline}
-        assert j_e["oracle"] <= j_e["cnn"] < j_e["baseline"], (foot, j_e)
+        assert j_e["cnn"] < j_e["baseline"], (foot, j_e)
+        if foot == "soft":
+            assert j_e["cnn"] <= j_e["oracle"], (foot, j_e)
+        else:
+            assert j_e["oracle"] < j_e["cnn"], (foot, j_e)
         assert regret[foot]["zero-regret share"] > 0.5, foot
         assert regret[foot]["median distance [m]"] == 0.0, foot
 
@@ -350,6 +366,8 @@ def test_readme_prose_on_the_ablation_is_the_committed_runs():
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert "none brings the test RMSE to 1.2 or every foot below 1.4" in readme
     assert "The distance term at 0.05 scored the lowest RMSE" in readme
+    assert "the `default` profile now trains with it" in readme
+    assert get_profile("default").distance_loss == 0.05
     committed = json.loads((ROOT / "figures" / "default" / "ablation_train_full.json").read_text())
     runs = {}
     for run in committed["runs"]:
