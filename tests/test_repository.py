@@ -297,6 +297,11 @@ def test_readme_prose_on_the_networks_errors_is_the_committed_confusion_matrix()
     assert "about half as often exactly right as the released model" in readme
     ratio = network["test"]["feasible_accuracy"] / network["released"]["feasible_accuracy"]
     assert 0.4 <= ratio <= 0.6, ratio
+    # "The unseen feet score close to the trained ones (... RMSE within 0.1 class and accuracy
+    # within 0.01 of the trained feet's)"
+    assert "RMSE within 0.1 class and accuracy within 0.01 of the trained feet's" in readme
+    assert abs(network["unseen"]["rmse"] - network["test"]["rmse"]) <= 0.1
+    assert abs(network["unseen"]["accuracy"] - network["test"]["accuracy"]) <= 0.01
 
 
 def test_readme_prose_on_the_planners_offline_is_the_committed_results():
@@ -322,6 +327,93 @@ def test_readme_prose_on_the_planners_offline_is_the_committed_results():
             assert j_e["oracle"] < j_e["cnn"], (foot, j_e)
         assert regret[foot]["zero-regret share"] > 0.5, foot
         assert regret[foot]["median distance [m]"] == 0.0, foot
+
+
+def _platform():
+    """Notebook 06's platform section of the committed ``figures/default/results.json``."""
+    results = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
+    return results["06_platform_runs"]["platform"]
+
+
+def _side(low: float, high: float) -> str:
+    """Where a 95 % interval lies: "below" zero, "above" zero, or it holds "zero"."""
+    return "below" if high < 0 else "above" if low > 0 else "zero"
+
+
+def test_readme_prose_on_the_platform_runs_is_the_committed_walks():
+    """Each bullet of README's "What the walks found" against notebook 06's intervals in the
+    committed ``figures/default/results.json`` (the per-step table ``steps``, the whole-run and
+    first-metre differences ``differences``, the foothold table and the crossing counts)."""
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    platform = _platform()
+    feet = ("ball", "flat", "soft")
+    steps = {(s["planner"], s["foot"], s["measure"]): s for s in platform["steps"]}
+    step = {key: _side(s["low"], s["high"]) for key, s in steps.items()}
+    moved = {(o["planner"], o["foot"]): o for o in platform["foothold_offsets"]}
+    tilt = {}
+    for row in platform["differences"]:
+        for key, value in row.items():
+            if key.endswith("_difference_ci95"):
+                tilt[row["planner"], row["foot"], key] = _side(*value)
+
+    # "The exact oracle moves about half of the footholds or more by over 3 cm, and its walking
+    # foot lands where its analytic cost J_e is lower than the baseline's, for every foot, with
+    # intervals that exclude zero."
+    assert "The exact oracle moves about half of the footholds or more by over 3 cm" in readme
+    for foot in feet:
+        assert moved["oracle", foot]["moved_share"] >= 0.45, foot
+        assert step["oracle", foot, "j_e_touchdown"] == "below", foot
+        # "The CNN moves fewer feet"
+        assert moved["cnn", foot]["moved_share"] < moved["oracle", foot]["moved_share"], foot
+    # the CNN's J_e at touchdown, foot by foot, as the bullet says it
+    cnn_j_e = {foot: step["cnn", foot, "j_e_touchdown"] for foot in feet}
+    assert CNN_J_E_SENTENCE[tuple(cnn_j_e[foot] for foot in feet)] in readme, cnn_j_e
+
+    # "Ours (CNN) minus the baseline in max |roll| and |pitch| lies within the seed-to-seed spread
+    # for every foot, over the whole run and over the first metre (every interval includes zero),
+    # and so does the tilt residual per stance, for the oracle too."
+    assert "(every interval includes zero), and so does the tilt residual per stance" in readme
+    for foot in feet:
+        for planner in ("cnn", "oracle"):
+            assert step[planner, foot, "tilt_residual_deg"] == "zero", (planner, foot)
+        for key in [k for k in tilt if k[:2] == ("cnn", foot)]:
+            assert tilt[key] == "zero", key
+    # "The exact oracle ... tilts the base *more* than the baseline with soft feet (max |pitch|,
+    # whole run and first metre: intervals above zero ...): its soft-foot footholds lie higher
+    # than the nominals on average"
+    assert "tilts the base *more* than the baseline with soft feet (max |pitch|" in readme
+    for window in ("", "_1m"):
+        assert tilt["oracle", "soft", f"max_abs_pitch_deg{window}_difference_ci95"] == "above"
+    assert moved["oracle", "soft"]["height_change_m"] > 0
+
+    # "The oracle's soft-foot stances slip less than the baseline's (interval below zero) and its
+    # ball-foot stances slightly more (above zero); the CNN's slips do not differ from the
+    # baseline's."
+    assert "The oracle's soft-foot stances slip less than the baseline's" in readme
+    assert "the CNN's slips do not differ from the baseline's" in readme
+    assert step["oracle", "soft", "slip_m"] == "below"
+    assert step["oracle", "ball", "slip_m"] == "above"
+    for foot in feet:
+        assert step["cnn", foot, "slip_m"] == "zero", foot
+
+    # "Nearly every run crosses the 2.5 m (one oracle run with flat feet falls ...)"
+    assert "Nearly every run crosses the 2.5 m (one oracle run with flat feet falls" in readme
+    failed = {
+        (row["planner"], row["foot"]): row["falls"] + row["stuck"]
+        for row in platform["summary"]
+        if row["falls"] + row["stuck"]
+    }
+    assert failed == {("oracle", "flat"): 1}, failed
+
+
+#: The platform bullet's sentence on the CNN's J_e at touchdown, by where its interval lies for
+#: the ball, flat and soft feet.
+CNN_J_E_SENTENCE = {
+    ("zero", "below", "below"): "its `J_e` at touchdown is lower than the baseline's for flat and "
+    "soft feet (intervals exclude zero) and for ball feet the interval just reaches zero",
+    ("below", "below", "below"): "its `J_e` at touchdown is lower than the baseline's for every "
+    "foot (intervals exclude zero)",
+}
 
 
 def _ablation_module(monkeypatch):
