@@ -66,6 +66,33 @@ def test_plain_bar_prints_at_most_and_at_least_every_interval(monkeypatch, capsy
     assert lines[-1].count("00:01") >= 1  # elapsed time moves on
 
 
+#: tqdm's rate on a line: ``12.34step/s`` or ``5.67s/step``.
+RATE = re.compile(r", ([0-9.]+)(step/s|s/step)")
+
+
+def test_plain_bar_rate_follows_the_steps_when_the_heartbeat_prints(monkeypatch, capsys):
+    """Steps a bit shorter than the interval (training at its default 20 s): the heartbeat
+    prints most lines, and the rate (and so the ETA) still follows the steps. A heartbeat that
+    only moved tqdm's ``last_print_t`` froze the rate at its first value (10.2 step/s shown for
+    3.4 in a committed run's training; here 18 for 10)."""
+    monkeypatch.setenv("REPLICATE_PROGRESS", "plain")
+    monkeypatch.setenv("REPLICATE_PROGRESS_INTERVAL", "0.3")
+    bar = progress_bar(total=1000, desc="training", unit="step")
+    for _ in range(20):  # a fast start (100 steps/s), as before the first validation
+        time.sleep(0.01)
+        bar.update()
+    start = time.monotonic()
+    for _ in range(40):  # then 10 steps/s
+        time.sleep(0.1)
+        bar.update()
+    slow = 40 / (time.monotonic() - start)
+    lines = capsys.readouterr().err.splitlines()
+    bar.close()
+    value, unit = RATE.search(lines[-1]).groups()
+    shown = float(value) if unit == "step/s" else 1 / float(value)
+    assert shown == pytest.approx(slow, rel=0.35), lines[-4:]
+
+
 def test_line_writer_turns_carriage_returns_into_lines():
     out = io.StringIO()
     writer = LineWriter(out)

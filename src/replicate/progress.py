@@ -89,16 +89,37 @@ class PlainBar(std_tqdm):
     @staticmethod
     def _beat(ref: weakref.ref[PlainBar], closed: threading.Event, every: float) -> None:
         # A weak reference: a bar left open (an exception) is collected, and closed, as usual.
+        last_beat = 0.0
         wait = every
         while not closed.wait(max(0.05, wait)):
             bar = ref()
             if bar is None or bar.disable:
                 return
-            if bar._time() - bar.last_print_t >= every:
-                bar.refresh()
-                bar.last_print_t = bar._time()
-            wait = bar.last_print_t + every - bar._time()
+            now = bar._time()
+            if now - max(bar.last_print_t, last_beat) >= every:
+                with bar._lock:
+                    bar._count_since_last_print(now)
+                    bar.refresh(nolock=True)
+                last_beat = now
+            wait = max(bar.last_print_t, last_beat) + every - bar._time()
             del bar
+
+    def _count_since_last_print(self, now: float) -> None:
+        """What ``tqdm.update`` does when it prints: the steps since the last printed line, over
+        the time since it, go into the smoothed rate, and that line becomes the last one. A beat
+        that finds no new step leaves the last line as it is, so the stall's time counts in the
+        rate (and the ETA) of the next line that has steps: a beat that moved ``last_print_t``
+        alone would freeze the rate at its first value whenever it wins the race with ``update``
+        (a step shorter than the interval, as in training)."""
+        dn = self.n - self.last_print_n
+        dt = now - self.last_print_t
+        if dn <= 0:
+            return
+        if self.smoothing and dt > 0:
+            self._ema_dn(dn)
+            self._ema_dt(dt)
+        self.last_print_n = self.n
+        self.last_print_t = now
 
     def close(self) -> None:
         self._closed.set()
