@@ -386,15 +386,21 @@ def test_readme_prose_on_the_platform_runs_is_the_committed_walks():
         assert tilt["oracle", "soft", f"max_abs_pitch_deg{window}_difference_ci95"] == "above"
     assert moved["oracle", "soft"]["height_change_m"] > 0
 
-    # "The oracle's soft-foot stances slip less than the baseline's (interval below zero) and its
-    # ball-foot stances slightly more (above zero); the CNN's slips do not differ from the
+    # "The oracle's soft-foot stances and the CNN's flat-foot stances slip less than the
+    # baseline's (intervals below zero), and both planners' ball-foot stances slightly more (above
+    # zero); the CNN's soft-foot and the oracle's flat-foot slips do not differ from the
     # baseline's."
-    assert "The oracle's soft-foot stances slip less than the baseline's" in readme
-    assert "the CNN's slips do not differ from the baseline's" in readme
-    assert step["oracle", "soft", "slip_m"] == "below"
-    assert step["oracle", "ball", "slip_m"] == "above"
-    for foot in feet:
-        assert step["cnn", foot, "slip_m"] == "zero", foot
+    assert "The oracle's soft-foot stances and the CNN's flat-foot stances slip less" in readme
+    assert "the CNN's soft-foot and the oracle's flat-foot slips do not differ" in readme
+    slip = {(p, foot): step[p, foot, "slip_m"] for p in ("cnn", "oracle") for foot in feet}
+    assert slip == {
+        ("oracle", "soft"): "below",
+        ("cnn", "flat"): "below",
+        ("oracle", "ball"): "above",
+        ("cnn", "ball"): "above",
+        ("cnn", "soft"): "zero",
+        ("oracle", "flat"): "zero",
+    }, slip
 
     # "Nearly every run crosses the 2.5 m (one oracle run with flat feet falls ...)"
     assert "Nearly every run crosses the 2.5 m (one oracle run with flat feet falls" in readme
