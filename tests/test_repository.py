@@ -329,12 +329,6 @@ def test_readme_prose_on_the_planners_offline_is_the_committed_results():
         assert regret[foot]["median distance [m]"] == 0.0, foot
 
 
-def _platform():
-    """Notebook 06's platform section of the committed ``figures/default/results.json``."""
-    results = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
-    return results["06_platform_runs"]["platform"]
-
-
 def _side(low: float, high: float) -> str:
     """Where a 95 % interval lies: "below" zero, "above" zero, or it holds "zero"."""
     return "below" if high < 0 else "above" if low > 0 else "zero"
@@ -345,7 +339,8 @@ def test_readme_prose_on_the_platform_runs_is_the_committed_walks():
     committed ``figures/default/results.json`` (the per-step table ``steps``, the whole-run and
     first-metre differences ``differences``, the foothold table and the crossing counts)."""
     readme = " ".join((ROOT / "README.md").read_text().split())
-    platform = _platform()
+    results = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
+    platform = results["06_platform_runs"]["platform"]
     feet = ("ball", "flat", "soft")
     steps = {(s["planner"], s["foot"], s["measure"]): s for s in platform["steps"]}
     step = {key: _side(s["low"], s["high"]) for key, s in steps.items()}
@@ -365,9 +360,11 @@ def test_readme_prose_on_the_platform_runs_is_the_committed_walks():
         assert step["oracle", foot, "j_e_touchdown"] == "below", foot
         # "The CNN moves fewer feet"
         assert moved["cnn", foot]["moved_share"] < moved["oracle", foot]["moved_share"], foot
-    # the CNN's J_e at touchdown, foot by foot, as the bullet says it
+    # "its `J_e` at touchdown is lower than the baseline's for every foot (intervals exclude
+    # zero)"
+    assert "its `J_e` at touchdown is lower than the baseline's for every foot (intervals" in readme
     cnn_j_e = {foot: step["cnn", foot, "j_e_touchdown"] for foot in feet}
-    assert CNN_J_E_SENTENCE[tuple(cnn_j_e[foot] for foot in feet)] in readme, cnn_j_e
+    assert set(cnn_j_e.values()) == {"below"}, cnn_j_e
 
     # "Ours (CNN) minus the baseline in max |roll| and |pitch| lies within the seed-to-seed spread
     # for every foot, over the whole run and over the first metre (every interval includes zero),
@@ -410,16 +407,6 @@ def test_readme_prose_on_the_platform_runs_is_the_committed_walks():
         if row["falls"] + row["stuck"]
     }
     assert failed == {("oracle", "flat"): 1}, failed
-
-
-#: The platform bullet's sentence on the CNN's J_e at touchdown, by where its interval lies for
-#: the ball, flat and soft feet.
-CNN_J_E_SENTENCE = {
-    ("zero", "below", "below"): "its `J_e` at touchdown is lower than the baseline's for flat and "
-    "soft feet (intervals exclude zero) and for ball feet the interval just reaches zero",
-    ("below", "below", "below"): "its `J_e` at touchdown is lower than the baseline's for every "
-    "foot (intervals exclude zero)",
-}
 
 
 def _ablation_module(monkeypatch):
