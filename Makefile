@@ -54,9 +54,9 @@ lint: $(STAMP)
 bench: $(STAMP)
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
-## JupyterLab on notebooks/.
+## JupyterLab on notebooks/ (with --allow-root when run as root, as in a container).
 lab: $(STAMP)
-	$(BIN)/jupyter lab notebooks/
+	$(BIN)/jupyter lab $(if $(filter 0,$(shell id -u)),--allow-root) notebooks/
 
 ## Re-pin the full environment after changing pyproject.toml.
 lock: $(STAMP)

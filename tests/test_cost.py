@@ -112,7 +112,7 @@ def test_one_fit_scores_every_foot():
 
 
 def test_kernels_do_not_mutate_their_input():
-    elevation = np.random.default_rng(5).normal(size=(40, 40)).astype(np.float32)
+    elevation = np.random.default_rng(5).normal(-0.54, 0.05, size=(40, 40)).astype(np.float32)
     elevation[3, 4] = np.nan
     before = elevation.copy()
     cost = terrain_cost(elevation, BALL)
@@ -260,10 +260,10 @@ def test_select_foothold_is_eq1_argmin():
     cost[5, 5] = np.inf
     assert select_foothold(cost, (5, 5), alpha_d=35.0) in {(4, 5), (5, 4), (5, 6), (6, 5)}
     with pytest.raises(NoFeasibleFoothold):
-        select_foothold(np.full((4, 4), np.inf), (1, 1))
+        select_foothold(np.full((4, 4), np.inf), (1, 1), alpha_d=1.0)
     for nominal in [(10, 0), (-1, 3), (1,), (1.5, 2)]:
         with pytest.raises(ValueError, match="nominal"):
-            select_foothold(np.ones((10, 10)), nominal)
+            select_foothold(np.ones((10, 10)), nominal, alpha_d=1.0)
 
 
 def test_foothold_total_is_the_smoothed_cost_plus_the_distance_term(rng):
@@ -279,6 +279,8 @@ def test_foothold_total_is_the_smoothed_cost_plus_the_distance_term(rng):
     cost[0, 0] = np.nan
     unsmoothed = foothold_total(cost, (6, 6), 0.0, RES, 1)
     assert np.isinf(unsmoothed[0, 0]) and unsmoothed[1, 1] == cost[1, 1]
-    assert select_foothold(cost, (6, 6), 35.0, RES, smoothing=5) == argmin_cell(total)
+    assert select_foothold(cost, (6, 6), alpha_d=35.0, resolution=RES, smoothing=5) == argmin_cell(
+        total
+    )
     with pytest.raises(ValueError, match="alpha_d"):
         foothold_total(cost, (6, 6), float("nan"))

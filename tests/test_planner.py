@@ -190,12 +190,15 @@ def test_cnn_planner_treats_heights_outside_the_trained_range_as_infeasible(tmp_
     table = merge_levels(np.ones(256), 5)
     model = FootholdNet(num_classes=5)
     cnn = CnnPlanner(model, table, height_range=(-0.8, 0.0))
-    # Heights of -1e6 m: J_K reaches nothing there, so neither may the network.
-    deep = cnn.plan(_flat(-1e6), (23, 27), BALL)
+    # Heights of -1.5 m (a pit below the leg's reach): J_K reaches nothing there, so neither may
+    # the network; heights of -1e6 m are no hip-centred map in metres and are refused.
+    deep = cnn.plan(_flat(-1.5), (23, 27), BALL)
     assert not deep.feasible and deep.cost == np.inf and np.isinf(deep.cost_map).all()
+    with pytest.raises(ValueError, match="expected heights in metres relative to the hip"):
+        cnn.plan(_flat(-1e6), (23, 27), BALL)
     # Half the map beyond the range (a pit, and a wall above the hip): only the rest is chosen.
     h = _flat()
-    h[:, :20] = -1e6
+    h[:, :20] = -1.5
     h[:5, 20:] = 0.3
     choice = cnn.plan(h, (10, 10), BALL)
     assert np.isinf(choice.cost_map[:, :20]).all() and np.isinf(choice.cost_map[:5]).all()
@@ -213,7 +216,7 @@ def test_cnn_planner_treats_heights_outside_the_trained_range_as_infeasible(tmp_
     planner = CnnPlanner.from_checkpoint(old, optimise=False)
     lo, hi = planner.height_range
     assert planner.height_range == reachable_height_range() and -0.8 < lo < -0.7 and hi == 0.0
-    assert not planner.plan(_flat(-1e6), (23, 27), BALL).feasible
+    assert not planner.plan(_flat(-1.5), (23, 27), BALL).feasible
     broken = _checkpoint(tmp_path / "c.pt", model, table, height_range=[float("nan"), 0.0])
     with pytest.raises(ValueError, match="height_range"):
         CnnPlanner.from_checkpoint(broken, optimise=False)

@@ -247,14 +247,19 @@ def test_readme_prose_on_the_study_is_the_committed_study():
     assert "both sides of the trade-off, for every foot and both planners" in readme
     study = json.loads((ROOT / "figures" / "study" / "results.json").read_text())
     study = study["07_alpha_d_study"]["study"]
+    # "so the block says *stale* until `make study` reruns them"
+    assert study["drawn_stale"] == ("so the block says *stale* until `make study`" in readme)
+    assert "the oracle's max abs. roll shows no trend" in readme
     trend = {(r["foot"], r["planner"], r["measure"]): r for r in study["trend_per_doubling"]}
     for foot in ("ball", "flat", "soft"):
         for planner in ("cnn", "oracle"):
             assert trend[foot, planner, "step_j_e_touchdown"]["low"] > 0
             assert trend[foot, planner, "step_moved_share"]["high"] < 0
             roll = trend[foot, planner, "max_abs_roll_deg"]
-            if foot == "ball":
+            if (foot, planner) == ("ball", "oracle"):
                 assert roll["low"] < 0 < roll["high"]
+            elif foot == "ball":  # "the CNN's falls by under a degree per doubling"
+                assert -1 < roll["slope"] and roll["high"] < 0
             else:
                 assert roll["high"] < 0 and trend[foot, planner, "mean_speed_mps"]["low"] > 0
     for arm in study["summary"]:

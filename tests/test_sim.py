@@ -341,8 +341,11 @@ def test_each_foot_walks_one_metre_on_flat_ground(foot, planner):
     1 mm) on the AMD EPYC, slip mean 0.12-0.64 cm (bound 0.8; issue 13's target of 0.5 cm is met
     on the seeds' mean, not by every run), the largest stance slip up to 2.5 cm (4.0: one stance
     of a run can drift that far), raw tilt 0.28-1.44 deg for ball and flat feet (2.0) and
-    1.28-2.15 deg for soft ones (3.0: the oracle moves soft feet more since issue 25), soft soles
-    land a median 2.3-3.0 cm from the plan (3.5) with 68-92 % within 3.5 cm (50 %)."""
+    1.28-2.15 deg for soft ones (3.0: the oracle moves soft feet more since issue 25). Every leg's
+    foot comes to stand near the plan (issue 37: the swing's inertial feed-forward and
+    task-space feedback, the aim at the level sole, the landing foot yielding vertically): median
+    per leg 0.3-0.5 cm (ball), 0.5-0.95 cm (flat), 0.3-1.2 cm (soft) over seeds 0-1 and both
+    planners on the AMD EPYC; before, the soft hind feet landed 2.5-3.1 cm ahead."""
     result = walk.run_walk(
         walk.WalkConfig(terrain="flat", foot=foot, planner=planner, distance=1.0, seed=1)
     )
@@ -354,9 +357,13 @@ def test_each_foot_walks_one_metre_on_flat_ground(foot, planner):
         footholds["planned_x"] - footholds["touchdown_x"],
         footholds["planned_y"] - footholds["touchdown_y"],
     )
-    # The soft sole lands on its precurved heel and rolls flat: up to 3 cm from the plan.
-    close, share = (0.02, 0.8) if foot != "soft" else (0.035, 0.5)
-    assert np.median(miss) < close and np.mean(miss <= 0.035) >= share  # lands where planned
+    np.testing.assert_allclose(footholds["tracking_m"], miss)
+    # Every leg's foot comes to stand near the plan (median per leg; issue 37 asks <= 1 cm: met
+    # by the ball, 0.5-0.95 cm for the flat sole, up to 1.2 cm for the soft sole's LF, whose
+    # sole drifts inwards by 0.5-0.75 cm while it takes its load).
+    per_leg = footholds.groupby("leg")["tracking_m"].median()
+    bound = {"ball": 0.01, "flat": 0.0125, "soft": 0.015}[foot]
+    assert len(per_leg) == 4 and (per_leg <= bound).all(), per_leg
     slips = result.slips["slip_m"]
     assert slips.mean() <= 0.008 and slips.max() <= 0.04
     summary = result.summary()
@@ -541,12 +548,29 @@ def test_per_step_measures_match_the_oracle_and_the_log():
         f["offset_m"],
         np.hypot(f["touchdown_x"] - f["nominal_x"], f["touchdown_y"] - f["nominal_y"]),
     )
+    np.testing.assert_allclose(
+        f["moved_planned_m"],
+        np.hypot(f["planned_x"] - f["nominal_x"], f["planned_y"] - f["nominal_y"]),
+    )
+    np.testing.assert_allclose(
+        f["settle_m"],
+        np.hypot(f["touchdown_x"] - f["first_contact_x"], f["touchdown_y"] - f["first_contact_y"]),
+    )
     slips = f["slip_m"].dropna()
     assert len(slips) >= len(f) - 4  # every stance but each leg's last has ended
     assert set(np.round(slips, 12)) <= set(np.round(result.slips["slip_m"], 12))
+    assert (result.slips["duration_s"] > 0).all()
+    # On flat ground the controller aims the base level: every stance's residual is the base's
+    # own tilt while it held that stance, within the walk's largest tilt.
     walking = result.log[result.log["phase"] != "settle"]
     tilt = np.degrees(np.abs(walking[["roll", "pitch"]].to_numpy()).max())
+    stances = result.stances
+    assert len(stances) == len(f) or len(stances) == len(f) + 1
+    np.testing.assert_allclose(stances[["roll", "pitch"]], 0.0, atol=np.radians(1.0))
     residual = f["tilt_residual_deg"].dropna()
-    assert len(residual) and (residual <= tilt + 0.05).all() and (residual > 0).all()
+    assert len(residual) >= len(f) - 2 and (residual <= tilt + 0.05).all()
+    assert (residual > 0).all()
+    assert (f["support_margin_m"].dropna() > 0).all()  # the centre of mass stays inside
+    assert (f["reach_margin_m"] >= 0.02).all()
     assert (f["sole_contacts"] >= 1).all()
     assert np.isfinite(f["cost"]).all()

@@ -95,7 +95,9 @@ def test_the_detectable_difference_is_detected_four_times_in_five():
             for v in rng.normal(3.0, sd, n)
         ]
     )
-    row = detectable_difference(table).iloc[0]
+    rows = detectable_difference(table).set_index("alpha_d")
+    assert list(rows.index) == [10.0, 35.0]  # per alpha_d: its arms and the baseline's
+    row = rows.loc[35.0]
     assert row["runs_per_arm"] == n and row["pooled_sd"] == pytest.approx(sd, rel=0.2)
     delta = row["detectable_difference"]
     trials = 4000
@@ -342,10 +344,12 @@ def test_a_study_on_a_two_node_loopback_cluster_survives_a_killed_worker(tmp_pat
     assert set(rows["key"]) == {json.loads((pool / f"{s}.json").read_text())["key"] for s in stems}
 
 
-def test_the_committed_study_is_current_and_within_its_size():
-    """``figures/study/``: every committed row is of this code and the committed network (none
-    stale: a change to the simulation or the platform reruns the study), once, with its
-    footholds table; the results (table and footholds) stay under 20 MB."""
+def test_the_committed_study_is_current_or_drawn_as_stale_and_within_its_size():
+    """``figures/study/``: every committed row is of this code and the committed network, or,
+    while a change to the simulation or the platform has not yet been rerun (``make study``),
+    every row is stale, kept, and drawn as such: the committed results say ``drawn_stale`` (the
+    README's block says *stale*). Each row once, with its footholds table; the results (table
+    and footholds) stay under 20 MB."""
     from replicate.paths import project_root
 
     profile = get_profile("study")
@@ -354,8 +358,11 @@ def test_the_committed_study_is_current_and_within_its_size():
         pytest.skip("no committed study yet: `make study` writes it")
     study = collect_study(profile, adopt=False, record=False)
     table = read_table(folder / "study_runs.csv")
-    assert study.stale == [], f"stale committed runs (rerun `make study`): {study.stale[:5]}"
-    assert table["stem"].is_unique and len(table) == len(study.rows)
+    results = json.loads((folder / "results.json").read_text())["07_alpha_d_study"]["study"]
+    assert results["stale"] == len(study.stale)
+    # All stale: drawn as what they are; a rerun under way draws its fresh part only.
+    assert bool(results.get("drawn_stale")) == (bool(study.stale) and not study.rows)
+    assert table["stem"].is_unique and len(table) == len(study.rows) + len(study.stale_rows)
     footholds = sorted((folder / "study_footholds").glob("*.csv.gz"))
     assert sorted(p.name.removesuffix(".csv.gz") for p in footholds) == sorted(table["stem"])
     size = (folder / "study_runs.csv").stat().st_size + sum(p.stat().st_size for p in footholds)

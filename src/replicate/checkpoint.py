@@ -98,6 +98,15 @@ def load_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dic
     return payload
 
 
+def model_sha256(path: str | Path | None) -> str | None:
+    """The SHA-256 of a checkpoint's weights (:func:`state_digest`, recorded in the file and
+    verified on load): which network a result walked or scored with, whatever the file's name,
+    path or training state. ``None`` for no checkpoint."""
+    if path is None:
+        return None
+    return load_checkpoint(path)["model_sha256"]
+
+
 def model_from_checkpoint(payload: dict[str, Any]) -> FootholdNet:
     """The network of a checkpoint, in eval mode; :class:`CheckpointError` saying what differs
     when its config, weights and class table do not fit together."""

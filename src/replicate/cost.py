@@ -33,7 +33,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import uniform_filter
 
 from replicate.foot import FootShape
-from replicate.maps import check_elevation, check_resolution, edge_pad
+from replicate.maps import check_elevation, check_heights, check_resolution, edge_pad
 
 #: eq. 2's weight, the paper's alpha_d = 35, read as [classes per metre]: the network outputs
 #: class indices, so a foothold one metre away costs 35 classes, added to the (fractional) class
@@ -260,7 +260,15 @@ def terrain_cost(
     -------
     ndarray, shape (sx, sy), float64
         ``J_e``; ``inf`` where the footprint touches a missing cell. Never NaN.
+
+    Raises
+    ------
+    ValueError
+        For a map that is not one (:func:`replicate.maps.check_elevation`) or whose heights are
+        implausible for a hip-centred map in metres (beyond +-2 m: millimetres, or a world
+        frame; :func:`replicate.maps.check_heights`).
     """
+    check_heights(elevation)
     return cost_from_fit(fit_terrain(elevation, foot, resolution), foot, weights, normalisers)
 
 
@@ -387,19 +395,30 @@ def argmin_cell(total: np.ndarray) -> tuple[int, int] | None:
 def select_foothold(
     cost: np.ndarray,
     nominal: tuple[int, int],
-    alpha_d: float = ALPHA_D,
+    *,
+    alpha_d: float,
     resolution: float = 0.02,
     smoothing: int = 1,
 ) -> tuple[int, int]:
     """The optimal foothold ``argmin_p J(p) + alpha_d |p - p_n|`` (eqs. 1, 2, 9) of
-    :func:`foothold_total`; ``smoothing`` defaults to 1 (``cost`` is already smoothed).
+    :func:`foothold_total`, as the cell ``(i, j)`` of ``cost`` (axis 0 = x); ``smoothing``
+    defaults to 1 (``cost`` is already smoothed).
+
+    ``alpha_d`` has no default: it is in the cost map's units per metre of distance from the
+    nominal, and a weight for one scale is meaningless on another. On the planners' scale, the
+    fractional class index, the paper's 35 is 35 classes per metre (:data:`ALPHA_D`); on raw
+    ``J_e`` (eq. 6, of order 0.1-1 on terrain) a weight of that order per metre, e.g. the 0.15 /m
+    of notebook 01 (``Profile.alpha_d_terrain``). 35 on raw ``J_e`` would return the nominal
+    almost always.
 
     Raises
     ------
     NoFeasibleFoothold
         When no cell of ``cost`` is finite.
     """
-    index = argmin_cell(foothold_total(cost, nominal, alpha_d, resolution, smoothing))
+    index = argmin_cell(
+        foothold_total(cost, nominal, check_alpha_d(alpha_d), resolution, smoothing)
+    )
     if index is None:
         raise NoFeasibleFoothold("no feasible cell in the cost map: every cell is inf or NaN")
     return index

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -70,3 +71,29 @@ def exit_with_parent(poll: float = PARENT_POLL) -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+@contextlib.contextmanager
+def quiet_stdout(stderr: bool = False) -> Iterator[None]:
+    """Silence C-level stdout (and with ``stderr``, stderr) for the duration: PyBullet's banner
+    on import (on stderr), its URDF importer listing every merged link (on stdout)."""
+    streams = [sys.stdout, sys.stderr] if stderr else [sys.stdout]
+    fds = []
+    for stream in streams:
+        stream.flush()
+        try:
+            fds.append(stream.fileno())
+        except (AttributeError, OSError, ValueError):  # no real stream (a notebook kernel)
+            continue
+    saved = [os.dup(fd) for fd in fds]
+    with open(os.devnull, "w") as devnull:
+        for fd in fds:
+            os.dup2(devnull.fileno(), fd)
+        try:
+            yield
+        finally:
+            for stream in streams:
+                stream.flush()
+            for fd, copy in zip(fds, saved, strict=True):
+                os.dup2(copy, fd)
+                os.close(copy)

@@ -117,6 +117,31 @@ def mirror_index(index: tuple[int, int], shape: tuple[int, int], leg: str) -> tu
     return (i if mx > 0 else shape[0] - 1 - i, j if my > 0 else shape[1] - 1 - j)
 
 
+#: [m] the largest height a hip-centred map may hold: ANYmal's legs reach 0.73 m below the hip,
+#: so anything beyond 2 m is another unit or another frame (:func:`check_heights`).
+MAX_HEIGHT = 2.0
+#: [m] where the ground lies below ANYmal C's hip when it stands (the planners' maps are relative
+#: to the hip: docs/conventions.md).
+GROUND_BELOW_HIP = -0.54
+
+
+def check_heights(elevation: np.ndarray) -> np.ndarray:
+    """:func:`check_elevation`, and ``ValueError`` when a finite height lies beyond
+    :data:`MAX_HEIGHT` [m] from the hip: heights in millimetres, or in the world frame of a
+    large terrain, are not a hip-centred map in metres."""
+    elevation = check_elevation(elevation)
+    finite = elevation[np.isfinite(elevation)]
+    if finite.size and np.abs(finite).max() > MAX_HEIGHT:
+        worst = float(finite[np.argmax(np.abs(finite))])
+        raise ValueError(
+            f"elevation holds a height of {worst:g}, beyond +-{MAX_HEIGHT:g} m of the hip: "
+            f"expected heights in metres relative to the hip; the ground is near "
+            f"{GROUND_BELOW_HIP} m "
+            "(millimetres? divide by 1000; a world-frame map? subtract the hip's height)"
+        )
+    return elevation
+
+
 def check_elevation(elevation: np.ndarray) -> np.ndarray:
     """A map as float64, or ``ValueError`` naming the problem: not 2-D, empty, not real, +-inf.
 

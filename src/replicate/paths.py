@@ -91,3 +91,14 @@ def dataset_dir(profile: str, root: Path | None = None) -> Path:
 def model_dir(profile: str, root: Path | None = None) -> Path:
     """``data/<profile>/model/``: the trained network (``best.pt``, ``last.pt``, history)."""
     return data_dir(profile, root) / "model"
+
+
+def network_dir(root: Path | None = None) -> Path:
+    """``figures/default/network/``: the committed network behind the ``default`` results
+    (``best.pt`` without its training state, ``best.onnx``; issue 39)."""
+    return figures_dir("default", root) / "network"
+
+
+def default_network(root: Path | None = None) -> Path:
+    """The committed default network's checkpoint, ``figures/default/network/best.pt``."""
+    return network_dir(root) / "best.pt"

@@ -52,6 +52,7 @@ from replicate.labels import LabelSpec
 from replicate.maps import (
     cell_position,
     check_elevation,
+    check_heights,
     check_resolution,
     grid,
     mirror_index,
@@ -62,13 +63,30 @@ from replicate.rebalance import ClassTable, default_class_table
 
 @dataclass(frozen=True)
 class FootholdChoice:
-    """A planner's answer, in the map frame of the leg (hip-centred, heights relative to it)."""
+    """A planner's answer, in the map frame of the leg (hip-centred, heights relative to it).
 
-    index: tuple[int, int]  # (i, j) cell of the foothold
-    position: tuple[float, float, float]  # (x, y, z) [m]
-    cost: float  # the planner's total cost there (its own scale); inf if none was feasible
-    cost_map: np.ndarray  # (sx, sy) the planner's cost before the distance term
-    feasible: bool  # whether any feasible cell existed (False: the nominal is returned)
+    Attributes
+    ----------
+    index : (int, int)
+        The foothold's cell ``(i, j)`` of the map (axis 0 = x forward, axis 1 = y left).
+    position : (float, float, float)
+        The cell centre's ``(x, y)`` [m] from the hip (the map's centre) and the map's height
+        ``z`` [m] there, relative to the hip (NaN on a missing cell).
+    cost : float
+        The planner's eq. 1 total there: the smoothed cost map plus ``alpha_d |p - p_n|``, on
+        the fractional class index for the CNN and the oracle (0 = the cheapest class), the
+        search's distance [m] for the baseline; ``inf`` when no cell was feasible.
+    cost_map : ndarray, shape (sx, sy)
+        The planner's cost before the smoothing and the distance term (``inf``: infeasible).
+    feasible : bool
+        Whether any cell was feasible (False: ``index`` is the nominal, a fallback).
+    """
+
+    index: tuple[int, int]
+    position: tuple[float, float, float]
+    cost: float
+    cost_map: np.ndarray
+    feasible: bool
 
 
 #: The rules turning class probabilities into a cost map (:func:`expected_classes`), the default
@@ -167,7 +185,33 @@ class _Planner:
     def plan(
         self, elevation: np.ndarray, nominal: tuple[int, int], foot: FootShape, leg: str = "LF"
     ) -> FootholdChoice:
-        elevation = check_elevation(elevation)
+        """The foothold of eq. 1 for ``leg`` on its hip-centred map.
+
+        Parameters
+        ----------
+        elevation : ndarray, shape (40, 40)
+            Heights [m] relative to the leg's hip (the ground near -0.54 m), 0.02 m cells, axis
+            0 = x forward, axis 1 = y left, centred on the hip; NaN = missing.
+        nominal : (int, int)
+            The nominal foothold's cell ``(i, j)`` (eq. 2's ``p_n``).
+        foot : FootShape
+            The foot ``(C_p, C_r)`` [1/m] (:class:`replicate.foot.FootShape`).
+        leg : {"LF", "RF", "LH", "RH"}
+            Planned on the map mirrored to LF's (docs/conventions.md) and mirrored back.
+
+        Returns
+        -------
+        FootholdChoice
+            The cell, its position [m], the cost; ``feasible=False`` (the nominal) when no cell
+            is feasible.
+
+        Raises
+        ------
+        ValueError
+            A map that is not one, heights beyond +-2 m (millimetres, a world frame:
+            :func:`replicate.maps.check_heights`), a nominal off the map, an unknown leg.
+        """
+        elevation = check_heights(elevation)
         check_leg(leg)
         nominal = check_nominal(elevation.shape, nominal)
         cost = self.cost_map(mirror_map(elevation, leg), foot)
@@ -178,7 +222,7 @@ class _Planner:
     ) -> np.ndarray:
         """Eq. 1's objective over ``leg``'s map, in its frame: the smoothed cost map plus
         ``alpha_d`` times the distance from ``nominal`` (what :meth:`plan` minimises)."""
-        elevation = check_elevation(elevation)
+        elevation = check_heights(elevation)
         check_leg(leg)
         nominal = check_nominal(elevation.shape, nominal)
         cost = self.cost_map(mirror_map(elevation, leg), foot)
@@ -443,7 +487,7 @@ class CnnPlanner(_Planner):
         _check_many(elevations, nominals, legs)
         if not len(elevations):
             return []
-        elevations = [check_elevation(e) for e in elevations]
+        elevations = [check_heights(e) for e in elevations]
         nominals = [check_nominal(e.shape, n) for e, n in zip(elevations, nominals, strict=True)]
         for leg in legs:
             check_leg(leg)
@@ -613,7 +657,7 @@ class BaselinePlanner(_Planner):
         ``disc_radius`` is wholly traversable, within ``search_radius`` and reachable; its height is
         the disc's mean + ``height_offset``. Otherwise the nominal foothold (``feasible=False``)."""
         c, res = self.config, self.resolution
-        elevation = check_elevation(elevation)
+        elevation = check_heights(elevation)
         check_leg(leg)
         nominal = check_nominal(elevation.shape, nominal)
         t = self.traversability(elevation)
@@ -647,3 +691,42 @@ class BaselinePlanner(_Planner):
         return FootholdChoice(
             nominal, (x, y, float(np.nan_to_num(elevation[nominal]))), math.inf, cost, False
         )
+
+
+#: The planners :func:`load_planner` builds, by name.
+PLANNER_KINDS = ("cnn", "oracle", "baseline")
+
+
+def load_planner(kind: str = "cnn", checkpoint: str | Path | None = None, **selection):
+    """A ready planner in one line: ``"cnn"`` (the paper's, :meth:`CnnPlanner.from_checkpoint`:
+    ONNX Runtime on the ``best.onnx`` beside the checkpoint), ``"oracle"`` (the exact analytic
+    cost on the network's label spec and class table, :meth:`OraclePlanner.from_checkpoint`) or
+    ``"baseline"`` (the point-contact planner; no network). ``checkpoint``: a ``best.pt``;
+    ``None`` is the committed network behind README's numbers
+    (:func:`replicate.paths.default_network`, ``figures/default/network/best.pt``).
+    ``selection``: the planner's keywords (``alpha_d`` [classes per metre], ``smoothing``, ...;
+    the baseline's ``config``, ``resolution``).
+
+    Every planner answers :meth:`plan` with a :class:`FootholdChoice` (a cell ``(i, j)`` of the
+    hip-centred map, its position in metres, the cost) on maps of heights in metres relative to
+    the hip (docs/conventions.md)."""
+    from replicate.paths import default_network
+
+    if kind not in PLANNER_KINDS:
+        raise ValueError(f"unknown planner kind {kind!r}; choose one of {PLANNER_KINDS}")
+    if kind == "baseline":
+        return BaselinePlanner(**selection)
+    path = Path(checkpoint) if checkpoint is not None else default_network()
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"no network at {path}"
+            + (
+                ": the committed default network is figures/default/network/best.pt of the "
+                "repository (a checkout without it: `make reproduce` trains one under data/)"
+                if checkpoint is None
+                else ""
+            )
+        )
+    if kind == "oracle":
+        return OraclePlanner.from_checkpoint(path, **selection)
+    return CnnPlanner.from_checkpoint(path, **selection)

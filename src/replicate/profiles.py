@@ -88,6 +88,7 @@ class Profile:
     platform_alpha_d_sweep: str = "10,70"  # [classes/m] the trade-off's other values (small)
     platform_sweep_seeds: int = 2  # runs per (alpha_d, foot, planner) of the sweep
     platform_network: str = ""  # profile whose trained network a study adopts ("" = this one)
+    platform_friction: float = 0.8  # Coulomb mu of the foot-terrain pair (WalkConfig.friction)
 
     # The alpha_d study (replicate.study, notebook 07)
     study_profile: str = "study"  # the profile whose committed study notebook 07 draws

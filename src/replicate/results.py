@@ -122,14 +122,15 @@ STEP_REPORT = (
     ("j_e_touchdown", "J_e at touchdown [levels]", 2),
     ("slip_m", "stance slip [cm]", 2),
     ("tilt_residual_deg", "tilt residual [deg]", 2),
-    ("moved_share", "footholds moved > 3 cm", 2),
+    ("moved_share", "footholds planned > 3 cm from the nominal", 2),
+    ("tracking_m", "touchdown from the plan [cm]", 2),
 )
 
 
 def _step(rows: list[dict[str, Any]], foot: str, planner: str, measure: str) -> str:
     """``planner`` minus the baseline for ``foot`` in ``measure`` with its 95 % interval
     (slips in cm)."""
-    scale = 100.0 if measure == "slip_m" else 1.0
+    scale = 100.0 if measure in ("slip_m", "tracking_m") else 1.0
     for row in rows:
         if (row["foot"], row["planner"], row["measure"]) == (foot, planner, measure):
             if row["difference"] is None:  # no step measured on a side (a short smoke walk)
@@ -141,7 +142,24 @@ def _step(rows: list[dict[str, Any]], foot: str, planner: str, measure: str) -> 
                 (None if low is None else low * scale, None if high is None else high * scale),
                 f"+.{digits}f",
             )
+    if not any(row["measure"] == measure for row in rows):
+        return "n/a"  # a run of code that did not measure it (before issue 37: tracking)
     raise KeyError(f"platform.steps foot={foot}&planner={planner}&measure={measure}")
+
+
+def step_report(rows: list[dict[str, Any]]) -> tuple[tuple[str, str, int], ...]:
+    """:data:`STEP_REPORT` with the labels of what ``rows`` measured: a run without
+    ``tracking_m`` rows is of the code before issue 37, which counted ``moved_share`` from the
+    touchdown (the planner's move and the controller's miss together), the slip to lift-off
+    (the unloading in it) and the tilt residual against the newest touchdowns' plane."""
+    if any(row["measure"] == "tracking_m" for row in rows):
+        return STEP_REPORT
+    legacy = {
+        "slip_m": "stance slip, to lift-off [cm]",
+        "tilt_residual_deg": "tilt residual, newest touchdowns [deg]",
+        "moved_share": "footholds moved > 3 cm (touchdown from the nominal)",
+    }
+    return tuple((m, legacy.get(m, label), d) for m, label, d in STEP_REPORT)
 
 
 def _steps(rows: list[dict[str, Any]], foot: str) -> str:
@@ -151,7 +169,8 @@ def _steps(rows: list[dict[str, Any]], foot: str) -> str:
     return "; ".join(
         f"{label.split(' [')[0]} "
         + ", ".join(f"{names[p]} {_step(rows, foot, p, m)}" for p in planners)
-        for m, label, _ in STEP_REPORT
+        for m, label, _ in step_report(rows)
+        if any(r["measure"] == m for r in rows)
     )
 
 
@@ -197,19 +216,41 @@ def _study(study: dict[str, Any]) -> str:
     """Notebook 07's study: walks committed of those planned, and per foot the smallest
     difference in mean max |roll| it detects at 80 % power."""
     out = f"{study['walks']} of {study['walks_planned']} walks"
+    if study.get("drawn_stale"):
+        out += " (stale: walked by an earlier simulation; `make study` reruns them)"
     detectable = [
-        r for r in study["detectable_max_abs_roll_deg"] if r["detectable_difference"] is not None
+        r
+        for r in _primary_detectable(study["detectable_max_abs_roll_deg"])
+        if r["detectable_difference"] is not None
     ]
     if not detectable:
         return out + "; too few runs per arm for a detectable difference"
     return (
         out
-        + "; detectable difference in mean max abs. roll at 80 % power: "
+        + "; detectable difference in mean max abs. roll at 80 % power"
+        + f"{_at_alpha_d(detectable)}: "
         + ", ".join(
             f"{r['foot']} {r['detectable_difference']:.2f} deg ({r['runs_per_arm']} runs per arm)"
             for r in detectable
         )
     )
+
+
+#: [classes per metre] the alpha_d whose detectable difference the summaries quote: the paper's.
+PRIMARY_ALPHA_D = 35.0
+
+
+def _primary_detectable(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The detectable-difference rows at :data:`PRIMARY_ALPHA_D` (all rows of a table without
+    alpha_d, as written before the difference was per alpha_d)."""
+    if not any("alpha_d" in r for r in rows):
+        return rows
+    return [r for r in rows if r.get("alpha_d") == PRIMARY_ALPHA_D]
+
+
+def _at_alpha_d(rows: list[dict[str, Any]]) -> str:
+    new = any("alpha_d" in r for r in rows)
+    return f" (runs that crossed, alpha_d {PRIMARY_ALPHA_D:g})" if new else ""
 
 
 #: (measure, label, format) of the study's trend rows: the paper's two sides of the trade-off
@@ -842,18 +883,21 @@ def render_readme_summary(results: dict[str, Any]) -> str:
         "the feet predict, fewer moves):",
         "",
     ]
+    try:
+        report = step_report(get("06_platform_runs.platform.steps"))
+    except KeyError:
+        report = STEP_REPORT
     lines += _table(
-        ["feet", "planner", *(label for _, label, _ in STEP_REPORT)],
+        ["feet", "planner", *(label for _, label, _ in report)],
         [
             [
                 foot,
                 label,
                 *_cells(
                     lambda f=foot, p=planner: [
-                        _step(get("06_platform_runs.platform.steps"), f, p, m)
-                        for m, _, _ in STEP_REPORT
+                        _step(get("06_platform_runs.platform.steps"), f, p, m) for m, _, _ in report
                     ],
-                    len(STEP_REPORT),
+                    len(report),
                 ),
             ]
             for foot in _FEET
@@ -935,8 +979,10 @@ def render_readme_study(results: dict[str, Any]) -> str:
             ],
             1,
         )[0]
-        + ". Change per doubling of alpha_d (least-squares slope over log2 alpha_d of every run "
-        "of alpha_d 5-140), 95 % interval; an interval that holds zero is no trend.",
+        + _stale_note(results, key)
+        + ". Change per doubling of alpha_d (least-squares slope over log2 alpha_d of every "
+        "distinct walk of alpha_d 5-140), 95 % interval; an interval that holds zero is no trend; "
+        f"detectable difference at alpha_d {PRIMARY_ALPHA_D:g}, over the runs that crossed.",
         "",
     ]
 
@@ -948,7 +994,7 @@ def render_readme_study(results: dict[str, Any]) -> str:
             out.append(_slope(r, spec) if r["runs"] else "n/a")
         detectable = [
             d["detectable_difference"]
-            for d in lookup(results, key + ".detectable_max_abs_roll_deg")
+            for d in _primary_detectable(lookup(results, key + ".detectable_max_abs_roll_deg"))
             if d["foot"] == foot
         ]
         known = [d for d in detectable if d is not None and d == d]  # None / NaN: too few runs
@@ -971,6 +1017,20 @@ def render_readme_study(results: dict[str, Any]) -> str:
         for planner in planners or ("cnn", "oracle")
     ]
     return "\n".join([*lines, *_table(header, rows)]) + "\n"
+
+
+def _stale_note(results: dict[str, Any], key: str) -> str:
+    """What the study block says of walks of an earlier simulation."""
+    try:
+        stale = bool(lookup(results, key + ".drawn_stale"))
+    except KeyError:
+        return ""
+    return (
+        " (**stale**: walked by an earlier version of the simulation, not this code's; "
+        "`make study` reruns them)"
+        if stale
+        else ""
+    )
 
 
 #: profile -> (begin marker, end marker, render) of each generated README block.

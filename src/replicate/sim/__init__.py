@@ -10,6 +10,11 @@
 - :mod:`.walk`: :func:`run_walk` with :class:`WalkConfig` -> :class:`WalkResult`.
 """
 
+from replicate.environ import quiet_stdout
+
+with quiet_stdout(stderr=True):  # PyBullet prints its build time on import
+    import pybullet  # noqa: F401
+
 from replicate.sim.walk import PLANNERS, WalkConfig, WalkResult, run_walk
 from replicate.sim.world import Heightfield, as_heightfield, platform
 

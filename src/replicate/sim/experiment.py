@@ -22,6 +22,7 @@ from typing import Any
 
 import pandas as pd
 
+from replicate.checkpoint import model_sha256
 from replicate.environ import exit_with_parent, one_thread
 from replicate.export import BACKENDS
 from replicate.sim.feet import FEET, foot_urdf_digest
@@ -127,6 +128,7 @@ def walk_config(profile, condition: Condition, checkpoint: Path | None) -> WalkC
         checkpoint=checkpoint,
         log_period=LOG_PERIOD,
         alpha_d=alpha_d,
+        friction=profile.platform_friction,
     )
 
 
@@ -336,4 +338,11 @@ def load_run(
 
 
 def experiment_metadata(profile, checkpoint: Path | None) -> dict[str, Any]:
-    return run_metadata(profile, checkpoint_sha256=_file_hash(checkpoint))
+    """Notebook 06's run metadata: the checkpoint file's hash (the runs' key) and its weights'
+    SHA-256 (``model_sha256``: the network the CNN walked with; None without a network)."""
+    walked = checkpoint is not None and Path(checkpoint).is_file()
+    return run_metadata(
+        profile,
+        checkpoint_sha256=_file_hash(checkpoint),
+        model_sha256=model_sha256(checkpoint) if walked else None,
+    )

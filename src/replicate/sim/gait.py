@@ -215,3 +215,74 @@ def shortened_nominal(
     ok = np.flatnonzero(m >= minimum)
     k = int(ok[0]) if ok.size else int(np.argmax(m))
     return xy[k], float(s[k]), float(m[k])
+
+
+#: [m] the workspace margin every stance foot keeps at the base's goal pose (:func:`reach_height`).
+REACH_MARGIN = 0.02
+#: [m] the base heights tried about the geometric pose's, nearest first (:func:`reach_height`).
+REACH_OFFSETS = np.array([0.0, -0.01, 0.01, -0.02, 0.02, -0.03, 0.03, -0.04, -0.05, -0.06])
+
+
+def reach_height(
+    position: np.ndarray,
+    rotation: np.ndarray,
+    feet: np.ndarray,
+    legs: list[str],
+    margin: float = REACH_MARGIN,
+) -> tuple[np.ndarray, float]:
+    """The base position nearest ``position`` (3,) [m] whose stance feet ``feet (n, 3)`` (world,
+    FOOT frames, of ``legs``) all lie at least ``margin`` inside their legs' workspaces with the
+    base at ``rotation`` (3, 3): a reach constraint on free_gait's geometric pose, as its pose
+    optimiser keeps the legs within reach. Only the height moves (:data:`REACH_OFFSETS`: the
+    support triangle fixes x and y); when no height keeps every foot ``margin`` inside, the one
+    with the largest smallest margin. Returns the position and that smallest margin [m]."""
+    from replicate.kinematics.workspace import workspace_margin
+
+    candidates = np.asarray(position, dtype=float)[None] + REACH_OFFSETS[:, None] * [0, 0, 1]
+    worst = np.full(len(candidates), np.inf)
+    for foot, leg in zip(np.asarray(feet, dtype=float), legs, strict=True):
+        local = (foot[None] - candidates) @ rotation
+        worst = np.minimum(worst, workspace_margin(local, leg))
+    inside = np.flatnonzero(worst >= margin)
+    best = int(inside[0]) if len(inside) else int(np.argmax(worst))
+    return candidates[best], float(worst[best])
+
+
+#: [m] the workspace margin the swing path keeps where it can (:func:`reachable_apex`).
+SWING_REACH_MARGIN = 0.01
+#: the share of the clearance above the terrain a swing keeps when its apex comes down for reach
+SWING_CLEARANCE_KEPT = 0.5
+
+
+def reachable_apex(
+    start: np.ndarray,
+    end: np.ndarray,
+    apex: float,
+    terrain_max: float,
+    base,
+    leg: str,
+    clearance: float,
+) -> float:
+    """The swing's apex [m], lowered in 1 cm steps from ``apex`` until every point of the path
+    between its ends (:func:`swing_point` at phases 0.1-0.9) lies :data:`SWING_REACH_MARGIN`
+    (or as much as its ends do, if less) inside ``leg``'s workspace from ``base`` (its
+    ``position`` and ``rotation``, world), but never below
+    ``terrain_max + SWING_CLEARANCE_KEPT x clearance`` nor below either end: a foot reaching far
+    forward over a hump cannot lift as high as the full clearance asks, and a path the leg cannot
+    follow stalls the swing on failed IK. ``apex`` itself when it is reachable or when no lower
+    apex within those bounds is."""
+    from replicate.kinematics.workspace import workspace_margin
+
+    floor = max(float(start[2]), float(end[2]), terrain_max + SWING_CLEARANCE_KEPT * clearance)
+    candidates = np.arange(apex, floor - 1e-9, -0.01)
+    if len(candidates) < 2:
+        return apex
+    ends = (np.array([start, end], dtype=float) - base.position) @ base.rotation
+    needed = min(SWING_REACH_MARGIN, float(workspace_margin(ends, leg).min()))
+    phases = np.linspace(0.1, 0.9, 17)  # the ends are where they are: the lift and the foothold
+    for candidate in candidates:
+        path = np.array([swing_point(start, end, candidate, p) for p in phases])
+        local = (path - base.position) @ base.rotation
+        if workspace_margin(local, leg).min() >= needed:
+            return float(candidate)
+    return apex

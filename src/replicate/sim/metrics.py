@@ -3,6 +3,7 @@ average, Figs. 11 and 14), speed, slips, and summaries over seeds with 95 % inte
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -170,26 +171,38 @@ def foothold_offsets(footholds: pd.DataFrame, field, start_x: float = 0.0) -> di
     nominal = field.height_at(rows["nominal_x"].to_numpy(), rows["nominal_y"].to_numpy())
     return {
         "median_distance_m": float(np.median(distance)),
-        "moved_share": float((distance > 0.03).mean()),
+        "moved_share": float((distance > MOVED).mean()),
         "height_change_m": float(np.mean(chosen - nominal)),
     }
 
 
 #: The per-step measures of a run (``replicate.sim.steps``) that notebook 06 compares between
 #: planners: per run, the mean over its steps on the platform, then ours minus the baseline.
-STEP_MEASURES = ("j_e_touchdown", "slip_m", "tilt_residual_deg", "offset_m", "moved_share")
+#: ``moved_share`` is what the planner did (planned more than 3 cm from the nominal),
+#: ``tracking_m`` what the controller missed (touchdown from the plan), apart.
+STEP_MEASURES = (
+    "j_e_touchdown",
+    "slip_m",
+    "tilt_residual_deg",
+    "moved_planned_m",
+    "moved_share",
+    "tracking_m",
+)
+#: [m] a foothold planned farther than this from its nominal is "moved".
+MOVED = 0.03
 
 
 def step_means(footholds: pd.DataFrame, start_x: float = 0.0) -> dict[str, float]:
     """One run's per-step measures averaged over the steps whose nominal lies beyond
-    ``start_x`` [m] (on the platform): mean ``j_e_touchdown`` [levels], ``slip_m`` [m],
-    ``tilt_residual_deg``, ``offset_m`` [m], and ``moved_share``, the share of footholds more
-    than 3 cm from the nominal."""
+    ``start_x`` [m] (on the platform): mean ``j_e_touchdown`` [levels], ``slip_m`` [m] (the
+    loaded stance's), ``tilt_residual_deg`` (the controller's stance's), ``moved_planned_m``
+    [m] (planned from nominal), ``tracking_m`` [m] (touchdown from planned), and
+    ``moved_share``, the share of footholds planned more than :data:`MOVED` from the nominal."""
     rows = footholds[footholds["nominal_x"] > start_x]
     if rows.empty:
         return dict.fromkeys(STEP_MEASURES, math.nan)
     out = {k: float(rows[k].mean()) for k in STEP_MEASURES if k != "moved_share"}
-    return out | {"moved_share": float((rows["offset_m"] > 0.03).mean())}
+    return out | {"moved_share": float((rows["moved_planned_m"] > MOVED).mean())}
 
 
 def compare_steps(per_run: pd.DataFrame, against: str = "baseline") -> pd.DataFrame:
@@ -216,3 +229,17 @@ def compare_steps(per_run: pd.DataFrame, against: str = "baseline") -> pd.DataFr
                     }
                 )
     return pd.DataFrame(rows)
+
+
+#: The footholds columns that identify a walk: where every foot was planned and came to stand.
+WALK_COLUMNS = ("planned_x", "planned_y", "planned_z", "touchdown_x", "touchdown_y", "touchdown_z")
+
+
+def walk_digest(footholds: pd.DataFrame) -> str:
+    """A walk's identity: SHA-256 (16 hex digits) of its :data:`WALK_COLUMNS` rounded to 0.1 mm
+    (the walk is deterministic, so two walks that planned every foot alike are the same walk;
+    the rounding drops the last bits a CSV round trip may change). Timing columns are left out."""
+    if footholds.empty:
+        return hashlib.sha256(b"").hexdigest()[:16]
+    values = np.round(footholds[list(WALK_COLUMNS)].to_numpy(dtype=float), 4)
+    return hashlib.sha256(np.ascontiguousarray(values + 0.0).tobytes()).hexdigest()[:16]

@@ -22,15 +22,12 @@ Facts this module handles (measured here):
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
-from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
 
+from replicate.environ import quiet_stdout
 from replicate.kinematics.model import JOINTS, LEGS, leg_kinematics, robot_model
 from replicate.sim.feet import (
     ANKLE_HEIGHT,
@@ -50,7 +47,8 @@ MAX_TORQUE = 80.0
 STIFFNESS, DAMPING = 300.0, 15.0
 #: Base height at which the robot is spawned above the ground under its feet [m].
 SPAWN_HEIGHT = 0.545
-#: Coulomb friction of feet and terrain.
+#: Coulomb friction of the robot's links, the feet's by default (with the terrain's 1.0, the
+#: foot-terrain pair's mu; a walk sets the feet's own, ``WalkConfig.friction``).
 FRICTION = 0.8
 #: Contact points are handed to the solver only once they touch (distance <= 0). PyBullet's
 #: default also solves every speculative point within the 2 cm breaking threshold: on the 1 cm
@@ -58,28 +56,6 @@ FRICTION = 0.8
 #: doubles the flat and soft feet's simulation speed. At 2 ms a foot moving 0.5 m/s travels
 #: 1 mm per step, far less than the 12 mm sole spheres, so nothing tunnels.
 CONTACT_PROCESSING_THRESHOLD = 0.0
-
-
-@contextlib.contextmanager
-def _quiet() -> Iterator[None]:
-    """Silence C-level stdout (PyBullet's URDF importer) for the duration."""
-    sys.stdout.flush()
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stdout (e.g. a notebook kernel)
-        fd = None
-    if fd is None:
-        yield
-        return
-    saved = os.dup(fd)
-    with open(os.devnull, "w") as devnull:
-        os.dup2(devnull.fileno(), fd)
-        try:
-            yield
-        finally:
-            sys.stdout.flush()
-            os.dup2(saved, fd)
-            os.close(saved)
 
 
 @dataclass(frozen=True)
@@ -97,6 +73,19 @@ class BaseState:
         return np.array(pb.getMatrixFromQuaternion(self.quaternion)).reshape(3, 3)
 
 
+@dataclass(frozen=True)
+class Anchor:
+    """A foot's contact with the terrain as a material point of the foot: its link, the point
+    in the link's frame and in the world [m], the contact normal (world, unit, from the terrain
+    to the foot) and the normal force [N]."""
+
+    link: int
+    local: np.ndarray
+    world: np.ndarray
+    normal: np.ndarray
+    force: float
+
+
 class Robot:
     """One ANYmal C with ``foot`` in a PyBullet client.
 
@@ -110,12 +99,19 @@ class Robot:
         Spawn position of the base [m].
     yaw : float
         Spawn heading [rad].
+    friction : float
+        Coulomb friction of the feet's contact links (the ball's shank, the soles): with the
+        terrain's 1.0 (:data:`replicate.sim.world.TERRAIN_FRICTION`; Bullet multiplies the two
+        bodies' coefficients) the foot-terrain pair's mu. Every other link keeps
+        :data:`FRICTION`.
     """
 
-    def __init__(self, client: int, foot: str, position, yaw: float = 0.0) -> None:
+    def __init__(
+        self, client: int, foot: str, position, yaw: float = 0.0, friction: float = FRICTION
+    ) -> None:
         self.client, self.foot = client, foot
         quaternion = pb.getQuaternionFromEuler((0.0, 0.0, yaw))
-        with _quiet():  # PyBullet prints every merged link to stdout
+        with quiet_stdout():  # PyBullet prints every merged link to stdout
             self.id = pb.loadURDF(
                 str(foot_urdf(foot)),
                 list(position),
@@ -143,11 +139,13 @@ class Robot:
             leg: tuple(links[f"{leg}_{name}"] for name in contact_links[foot]) for leg in LEGS
         }
         self._leg_of_link = {link: leg for leg, ids in self.contact_links.items() for link in ids}
+        feet = {link for ids in self.contact_links.values() for link in ids}
+        self.friction = float(friction)
         for link in [-1, *range(pb.getNumJoints(self.id, physicsClientId=client))]:
             pb.changeDynamics(
                 self.id,
                 link,
-                lateralFriction=FRICTION,
+                lateralFriction=self.friction if link in feet else FRICTION,
                 contactProcessingThreshold=CONTACT_PROCESSING_THRESHOLD,
                 physicsClientId=client,
             )
@@ -165,7 +163,7 @@ class Robot:
         self._leg_links = {
             leg: tuple(sorted({self.shank_links[leg], *self.contact_links[leg]})) for leg in LEGS
         }
-        self._model = robot_model()
+        self._model = self._model_with_soles(robot_model())
         self._data = self._model.createData()
         self._q_index = np.array([self.kinematics[leg].q_index for leg in LEGS])  # (4, 3)
         self._foot_frames = [self._model.getFrameId(f"{leg}_FOOT") for leg in LEGS]
@@ -176,10 +174,13 @@ class Robot:
         self._body_links = {-1} | {
             links[f"{leg}_{name}"] for leg in LEGS for name in ("HIP", "THIGH")
         }
-        self.mass = sum(
-            pb.getDynamicsInfo(self.id, link, physicsClientId=client)[0]
-            for link in [-1, *range(pb.getNumJoints(self.id, physicsClientId=client))]
+        self._link_masses = np.array(  # base first, then every link
+            [
+                pb.getDynamicsInfo(self.id, link, physicsClientId=client)[0]
+                for link in [-1, *range(pb.getNumJoints(self.id, physicsClientId=client))]
+            ]
         )
+        self.mass = float(self._link_masses.sum())
 
     # ----------------------------------------------------------------------------- state
     def reset_joints(self, q: np.ndarray) -> None:
@@ -236,6 +237,65 @@ class Robot:
             ]
         )
 
+    def contact_anchors(self, terrain: int) -> list[list[Anchor]]:
+        """Per leg (``LEGS`` order), its foot's contacts with ``terrain`` now, as material
+        points (:class:`Anchor`). Moved by :meth:`anchor_slide`, they give the foot's sliding
+        at its contacts, not the travel of a point that rolls (a ball) or rocks (a sole)."""
+        out: list[list[Anchor]] = [[] for _ in LEGS]
+        contacts = [
+            c
+            for c in pb.getContactPoints(self.id, terrain, physicsClientId=self.client)
+            if c[3] in self._leg_of_link and c[9] > 0
+        ]
+        frames = self._link_frames(sorted({c[3] for c in contacts}))
+        for c in contacts:
+            origin, rotation = frames[c[3]]
+            world = np.array(c[5])
+            anchor = Anchor(c[3], rotation.T @ (world - origin), world, np.array(c[7]), c[9])
+            out[LEGS.index(self._leg_of_link[c[3]])].append(anchor)
+        return out
+
+    def anchor_slide(self, anchors: list[list[Anchor]]) -> np.ndarray:
+        """Per leg ``(4, 3)`` [m]: how far the material points of :meth:`contact_anchors` have
+        moved since, along the terrain (the component along the contact normal removed), the
+        normal-force-weighted mean over the leg's contacts; zero for a leg without contacts."""
+        out = np.zeros((len(LEGS), 3))
+        frames = self._link_frames(sorted({a.link for leg in anchors for a in leg}))
+        for k, leg in enumerate(anchors):
+            if not leg:
+                continue
+            steps, forces = [], []
+            for a in leg:
+                origin, rotation = frames[a.link]
+                step = origin + rotation @ a.local - a.world
+                steps.append(step - (step @ a.normal) * a.normal)
+                forces.append(a.force)
+            out[k] = np.average(np.array(steps), axis=0, weights=forces)
+        return out
+
+    def _link_frames(self, links: list[int]) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """Each link's frame origin and rotation (world)."""
+        if not links:
+            return {}
+        states = pb.getLinkStates(self.id, links, physicsClientId=self.client)
+        return {
+            link: (np.array(s[4]), np.array(pb.getMatrixFromQuaternion(s[5])).reshape(3, 3))
+            for link, s in zip(links, states, strict=True)
+        }
+
+    def level_sole_points(self, base: BaseState | None = None) -> np.ndarray:
+        """World positions ``(4, 3)`` [m] where each sole's bottom centre is once the sole lies
+        level under its ankle: the ankle's centre (the SOLE link's origin, on the ankle axes)
+        minus the sole's height below it. A sole hanging in swing is tilted on its ankle and
+        rolls level when it lands; this, not :meth:`sole_points` of the hanging sole, is the
+        point the swing aims at the foothold. The ball's contact point is rigid: its
+        :meth:`sole_points`."""
+        if not self.sole_links:
+            return self.sole_points(base)
+        states = pb.getLinkStates(self.id, self.sole_links, physicsClientId=self.client)
+        below = np.array([0.0, 0.0, ANKLE_HEIGHT + CONTACT_OFFSET])
+        return np.array([np.array(s[4]) for s in states]) - below
+
     def hip_positions(self, base: BaseState | None = None) -> np.ndarray:
         """World positions ``(4, 3)`` of the hips (HAA joint origins) [m]."""
         base = base or self.base_state()
@@ -246,9 +306,7 @@ class Robot:
         """The whole robot's centre of mass in the world frame [m]."""
         n = pb.getNumJoints(self.id, physicsClientId=self.client)
         states = pb.getLinkStates(self.id, list(range(n)), physicsClientId=self.client)
-        masses = np.array(
-            [pb.getDynamicsInfo(self.id, k, physicsClientId=self.client)[0] for k in range(-1, n)]
-        )
+        masses = self._link_masses
         base_com = pb.getBasePositionAndOrientation(self.id, self.client)[0]
         positions = np.array([base_com, *[s[0] for s in states]])
         return (masses[:, None] * positions).sum(axis=0) / masses.sum()
@@ -276,11 +334,20 @@ class Robot:
         self.q_target = np.array(q, dtype=float).reshape(4, 3)
         self.qd_target = np.zeros((4, 3)) if qd is None else np.array(qd, dtype=float)
 
-    def feedforward(self, base: BaseState, q: np.ndarray, load: np.ndarray) -> None:
-        """Set the static feed-forward torques ``g(q) - sum_i J_i^T f_i`` (:meth:`apply_torques`)
-        for the measured base orientation and joint angles ``q (4, 3)``, with each leg carrying
-        the share of the weight :func:`stance_forces` gives for its ``load`` weight in [0, 1]
-        (1: full stance, 0: swing)."""
+    def feedforward(
+        self,
+        base: BaseState,
+        q: np.ndarray,
+        load: np.ndarray,
+        qdd: np.ndarray | None = None,
+    ) -> None:
+        """Set the feed-forward torques ``g(q) - sum_i J_i^T f_i + M_ll(q) qdd*_l``
+        (:meth:`apply_torques`) for the measured base orientation and joint angles ``q (4, 3)``,
+        with each leg carrying the share of the weight :func:`stance_forces` gives for its
+        ``load`` weight in [0, 1] (1: full stance, 0: swing). ``qdd (4, 3)`` [rad/s^2]: the
+        commanded joint accelerations, turned into torques by each leg's own block of the
+        joint-space inertia (the legs on a fixed base, soles included): the swing's inertial
+        feed-forward, without which the impedance lags a swinging foot by centimetres."""
         import pinocchio as pin
 
         model, data = self._model, self._data
@@ -294,6 +361,11 @@ class Robot:
         feet = np.array([data.oMf[f].translation for f in self._foot_frames])  # base frame
         forces = stance_forces((feet - com) @ rotation.T, self.mass * 9.81, load)  # world z
         tau = gravity[self._q_index]  # (4, 3)
+        if qdd is not None and np.any(qdd):
+            inertia = pin.crba(model, data, configuration)  # upper triangle
+            for k, index in enumerate(self._q_index):
+                block = np.triu(inertia[np.ix_(index, index)])
+                tau[k] += (block + np.triu(block, 1).T) @ qdd[k]
         world_aligned = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         for k, frame in enumerate(self._foot_frames):
             if forces[k] > 0:
@@ -304,8 +376,8 @@ class Robot:
 
     def model_com(self, q: np.ndarray | None = None) -> np.ndarray:
         """The centre of mass in the base frame ``(3,)`` [m] of joint angles ``q (4, 3)`` by the
-        URDF's model (Pinocchio; the feet variants' extra sole masses are not in it); without
-        ``q``, of the configuration whose kinematics the model's data holds (the last
+        URDF's model (Pinocchio, with the feet variants' sole links, :meth:`_model_with_soles`);
+        without ``q``, of the configuration whose kinematics the model's data holds (the last
         :meth:`feedforward`'s)."""
         import pinocchio as pin
 
@@ -316,6 +388,43 @@ class Robot:
             legs_com = pin.centerOfMass(model, data, self._configuration(q), False)
         base = model.inertias[0]
         return (base.mass * base.lever + data.mass[0] * legs_com) / (base.mass + data.mass[0])
+
+    def _model_with_soles(self, model):
+        """A copy of the URDF's Pinocchio ``model`` with each leg's sole links (the flat and
+        soft variants' ankle, sole and halves, :mod:`replicate.sim.feet`) appended rigidly to
+        its shank at their rest placement, as PyBullet holds them: their mass and inertia enter
+        the gravity, inertia and centre-of-mass terms. The ball variant adds nothing."""
+        import pinocchio as pin
+
+        model = pin.Model(model)
+        client = self.client
+        for leg in LEGS:
+            shank = self.shank_links[leg]
+            frame = pb.getLinkState(self.id, shank, physicsClientId=client)
+            to_shank = pb.invertTransform(frame[4], frame[5])
+            joint = model.getJointId(f"{leg}_KFE")
+            for link in self._sole_links_of(shank):
+                mass, _, diagonal = pb.getDynamicsInfo(self.id, link, physicsClientId=client)[:3]
+                state = pb.getLinkState(self.id, link, physicsClientId=client)
+                # the link's inertial frame (its centre of mass and principal axes) in the shank's
+                position, orientation = pb.multiplyTransforms(*to_shank, state[0], state[1])
+                rotation = np.array(pb.getMatrixFromQuaternion(orientation)).reshape(3, 3)
+                inertia = rotation @ np.diag(diagonal) @ rotation.T
+                body = pin.Inertia(mass, np.zeros(3), inertia)
+                model.appendBodyToJoint(joint, body, pin.SE3(np.eye(3), np.array(position)))
+        return model
+
+    def _sole_links_of(self, shank: int) -> list[int]:
+        """The links below a shank (the passive sole's), by PyBullet's parent indices."""
+        children, frontier = [], [shank]
+        n = pb.getNumJoints(self.id, physicsClientId=self.client)
+        parents = [pb.getJointInfo(self.id, j, physicsClientId=self.client)[16] for j in range(n)]
+        while frontier:
+            parent = frontier.pop()
+            below = [j for j in range(n) if parents[j] == parent]
+            children += below
+            frontier += below
+        return children
 
     def _configuration(self, q: np.ndarray) -> np.ndarray:
         """Pinocchio's configuration vector of the actuated joint angles ``q (4, 3)``."""

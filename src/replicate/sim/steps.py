@@ -11,9 +11,10 @@ network's label spec and class table when a checkpoint is given), the same for e
   at given cells;
 - :func:`plane_tilt`: free_gait's base roll and pitch for four feet
   (:func:`replicate.sim.gait.stance_orientation`: 0.7 x the rotation of their plane);
-- :func:`stance_measures`: per foothold row, the slip of the stance that began there and the
-  largest ``|measured - predicted|`` base roll or pitch during it, the prediction from the four
-  feet's latest touchdown positions.
+- :func:`stance_residuals`: per stance the controller used (one per base shift), the largest
+  ``|measured - aimed|`` base roll or pitch while it held that stance's aim;
+- :func:`stance_measures`: per foothold row, the slip of the loaded stance that began there
+  (full load to the start of unloading) and the tilt residual of the stance that adopted it.
 """
 
 from __future__ import annotations
@@ -76,53 +77,70 @@ def plane_tilt(feet: np.ndarray, nominal_stance: np.ndarray) -> np.ndarray:
     return gait.stance_orientation(np.asarray(feet, dtype=float), nominal_stance)[:2]
 
 
-def stance_measures(
-    footholds: pd.DataFrame,
-    log: pd.DataFrame,
-    slips: pd.DataFrame,
-    start_feet: np.ndarray,
-    nominal_stance: np.ndarray,
-    legs: tuple[str, ...],
-) -> pd.DataFrame:
-    """Per foothold row: ``slip_m``, the slip of the stance that began at that touchdown (NaN if
-    the walk ended during it), and ``tilt_residual_deg``, the largest ``|measured - predicted|``
-    base roll or pitch [deg] over the log's ticks of that stance, predicted by
-    :func:`plane_tilt` from each leg's latest touchdown (``start_feet`` before its first).
+#: The columns of a walk's stance table (:func:`stance_residuals`): the footholds row whose
+#: touchdown the stance adopted (-1: the start), the swing leg of its shift, when the shift began
+#: and ended [s], the base roll and pitch the controller aimed at [rad], the next stance's start
+#: [s] and the largest |measured - aimed| base roll or pitch in between [deg].
+STANCE_COLUMNS = (
+    "after_row",
+    "leg",
+    "t_start",
+    "t_end",
+    "roll",
+    "pitch",
+    "t_next",
+    "tilt_residual_deg",
+)
 
-    ``footholds`` needs ``t`` (touchdown time), ``leg`` and ``touchdown_x/y/z``; ``log`` the
-    per-tick ``t``, ``roll``, ``pitch``, ``phase`` and ``swing_leg``; ``slips`` the stance ends
-    (``t``, ``leg``, ``slip_m``)."""
-    n = len(footholds)
-    out = pd.DataFrame({"slip_m": np.full(n, np.nan), "tilt_residual_deg": np.full(n, np.nan)})
+
+def stance_residuals(stances: pd.DataFrame, log: pd.DataFrame) -> pd.DataFrame:
+    """The tilt residual of each stance the controller used (one row per base shift).
+
+    At each shift the controller takes its stance feet (the feet targets) and aims the base at
+    free_gait's orientation on them (:func:`plane_tilt`: 0.7 x their plane's roll and pitch);
+    it holds that aim from the shift's end until the next shift begins. A stance's
+    ``tilt_residual_deg`` is the largest ``|measured - aimed|`` base roll or pitch [deg] over the
+    log's ticks of that hold: the tilt the footholds added beyond what the feet's plane
+    explains, from the stance in use at that instant (not the newest touchdown, which the
+    controller adopts only at its next shift). NaN for a stance whose hold has no tick (the walk
+    ended in its shift).
+
+    ``stances``: ``after_row``, ``leg``, ``t_start``, ``t_end`` (NaN: the walk ended during the
+    shift), ``roll``, ``pitch`` [rad]; ``log``: per tick ``t``, ``roll``, ``pitch``, ``phase``.
+    """
+    out = pd.DataFrame(stances, columns=list(STANCE_COLUMNS[:6])).reset_index(drop=True)
+    n = len(out)
+    out["t_next"] = np.append(out["t_start"].to_numpy(float)[1:], math.inf)[:n]
+    out["tilt_residual_deg"] = np.nan
     if n == 0:
         return out
-    t_td = footholds["t"].to_numpy(float)
-    leg_of = footholds["leg"].to_numpy()
-    touch = footholds[["touchdown_x", "touchdown_y", "touchdown_z"]].to_numpy(float)
-    # The prediction between consecutive touchdowns (the four feet change only there).
-    feet = np.array(start_feet, dtype=float)
-    predicted = np.empty((n + 1, 2))
-    predicted[0] = plane_tilt(feet, nominal_stance)
-    for r in range(n):
-        feet[legs.index(leg_of[r])] = touch[r]
-        predicted[r + 1] = plane_tilt(feet, nominal_stance)
     walking = log[log["phase"] != "settle"]
     t = walking["t"].to_numpy(float)
-    interval = np.searchsorted(t_td, t, side="right")  # touchdowns before each tick
     measured = walking[["roll", "pitch"]].to_numpy(float)
-    residual = np.degrees(np.abs(measured - predicted[interval]).max(axis=1))
-    swing_leg = walking["swing_leg"].to_numpy()
-    swinging = walking["phase"].to_numpy() == "swing"
-    slip_t, slip_leg, slip_m = (slips[c].to_numpy() for c in ("t", "leg", "slip_m"))
-    for r in range(n):
-        lifts = np.flatnonzero(swinging & (swing_leg == leg_of[r]) & (t > t_td[r]))
-        end = t[lifts[0]] if len(lifts) else math.inf
-        ticks = (t > t_td[r]) & (t < end)
-        if ticks.any():
-            out.loc[r, "tilt_residual_deg"] = float(residual[ticks].max())
-        ended = np.flatnonzero((slip_leg == leg_of[r]) & (slip_t > t_td[r]))
-        if len(ended) and math.isfinite(end):
-            out.loc[r, "slip_m"] = float(slip_m[ended[0]])
+    aimed = out[["roll", "pitch"]].to_numpy(float)
+    begin, end = out["t_end"].to_numpy(float), out["t_next"].to_numpy(float)
+    stance = np.searchsorted(begin, t, side="right") - 1  # the latest shift ended before tick
+    held = (stance >= 0) & np.isfinite(begin[np.maximum(stance, 0)])
+    held &= t < end[np.maximum(stance, 0)]
+    residual = np.degrees(np.abs(measured[held] - aimed[stance[held]]).max(axis=1))
+    worst = np.full(n, -np.inf)
+    np.maximum.at(worst, stance[held], residual)
+    out["tilt_residual_deg"] = np.where(np.isfinite(worst), worst, np.nan)
+    return out
+
+
+def stance_measures(n_rows: int, slips: pd.DataFrame, stances: pd.DataFrame) -> pd.DataFrame:
+    """Per footholds row (``n_rows`` of them): ``slip_m``, the slip of the loaded stance that
+    began at that touchdown (from full load to the start of unloading; NaN if the walk ended
+    before it did), and ``tilt_residual_deg``, that of the controller's stance that adopted the
+    touchdown (:func:`stance_residuals`: the next shift's; NaN if none did). ``slips``: the
+    walk's slips with their ``row``; ``stances``: :func:`stance_residuals`' table."""
+    out = pd.DataFrame({"slip_m": np.full(n_rows, np.nan), "tilt_residual_deg": np.nan})
+    for frame, column in ((slips, "slip_m"), (stances, "tilt_residual_deg")):
+        key = "row" if frame is slips else "after_row"
+        rows = frame[key].to_numpy(int) if len(frame) else np.zeros(0, dtype=int)
+        keep = (rows >= 0) & (rows < n_rows)
+        out.loc[rows[keep], column] = frame[column].to_numpy(float)[keep]
     return out
 
 

@@ -8,13 +8,18 @@ stable crawl of :mod:`.gait` with the planner in the loop at every step on the r
 1. *shift*: the swing leg's nominal foothold is one step beyond its previous nominal, shortened
    until it lies >= 5 cm inside the leg's workspace; the base moves to free_gait's geometric pose
    on the stance (over the support triangle of the three stance feet shrunk by 0.04 m, at the
-   feet's mean height + the nominal height, oriented by :func:`~replicate.sim.gait.
-   stance_orientation`) while the swing leg's load fades out;
+   feet's mean height + the nominal height, lowered or raised until every stance foot is >= 2 cm
+   inside its workspace, :func:`~replicate.sim.gait.reach_height`, oriented by
+   :func:`~replicate.sim.gait.stance_orientation`) while the swing leg's load fades out;
 2. *plan*: the hip-centred 40 x 40 patch is scanned and the planner picks the foothold;
-3. *swing*: the foot follows a spline 0.08 m above the highest mapped terrain under its path,
-   its sole aimed at the foothold, and is lowered until it touches (contacts before the descent
-   are swing collisions);
-4. *touchdown*: the foot holds where it touched; its stance begins once it carries its load;
+3. *swing*: the foot follows a spline 0.08 m above the highest mapped terrain under its path
+   (lower where the leg could not reach that high, :func:`~replicate.sim.gait.reachable_apex`),
+   its sole aimed by where it will lie level under its ankle, with the swing's inertial
+   feed-forward and a task-space lead on its horizontal error, and is lowered until it touches
+   (contacts before the descent are swing collisions);
+4. *touchdown*: the foot holds where it touched, yielding vertically while its sole takes the
+   load; its loaded stance begins once it carries its full load and ends when its unloading
+   begins (its slip is the sliding in between);
 5. *record*: the step's row (nominal, its offset from the hip and workspace margin, planned and
    touchdown footholds, the planner's cost, the patch's missing cells, the plan's timing:
    ``map_ms`` for the ray casts and the patch, ``planning_ms`` for the planner's ``plan``,
@@ -29,7 +34,10 @@ from step to step; it restarts from the measured pose only when the base is 3 cm
 (``replans``). A run ends when the robot has travelled ``distance``, falls (|roll| or |pitch| >
 35 deg, the base within 0.25 m of the ground, a body or thigh on the ground, or a non-finite
 state), gets stuck (less than 2 cm of progress over 8 steps; the reason names swing collisions
-when half of those swings had one) or runs out of time.
+when half of those swings had one) or runs out of time; a fall or a stall names its cause from
+the events of the steps before it (:mod:`replicate.sim.causes`: reach, support, slip, collision,
+other). A foot with less than its full load is held between the measured and the planned frame
+in proportion to its load.
 
 Bad input is refused before the walk with a ``ValueError`` saying what is wrong: a
 :class:`WalkConfig` field out of range, a terrain that cuts into the robot's spawn pose
@@ -58,19 +66,23 @@ from replicate.kinematics.model import LEGS, inverse_legs, leg_kinematics, stand
 from replicate.kinematics.workspace import workspace_margin
 from replicate.maps import position_cell, position_cells
 from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
-from replicate.sim import gait, steps
+from replicate.sim import causes, gait, steps
 from replicate.sim.feet import CONTACT_OFFSET, FEET, SOLE_LENGTH
 from replicate.sim.mapping import ElevationMap, ElevationMapper, Patch
-from replicate.sim.metrics import max_abs_deg, smoothed_over_distance
-from replicate.sim.robot import SPAWN_HEIGHT, Robot
+from replicate.sim.metrics import max_abs_deg, smoothed_over_distance, walk_digest
+from replicate.sim.robot import FRICTION, SPAWN_HEIGHT, Robot
 from replicate.sim.world import Heightfield, as_heightfield, load_terrain
 
 PLANNERS = ("cnn", "oracle", "baseline")
+#: A walk's slips table: when each loaded stance ended [s], its leg, its slip [m], how long it
+#: was loaded [s] and the footholds row it began at (-1: the standing start).
+SLIP_COLUMNS = ("t", "leg", "slip_m", "duration_s", "row")
 #: Bump when the controller's behaviour changes: stored platform runs are keyed by it.
-SIMULATION_VERSION = 6
+SIMULATION_VERSION = 7
 TIME_STEP = 2e-3  # [s]
 CONTROL_EVERY = 2  # physics steps per control update (250 Hz); the joint impedance every step
 BODY_CHECK_EVERY = 10  # physics steps between checks for a body on the ground (50 Hz)
+CHECK_EVERY = BODY_CHECK_EVERY // CONTROL_EVERY  # control updates between those checks
 START_SCAN = (1.0, 0.8)  # [m] half-size of the start area mapped before the robot stands in it
 #: [m] half-size of the window scanned before each plan: the swing leg's 40 x 40 patch (0.4 m
 #: from its hip) and a cell more, 1,764 rays (a 1.5 x 1.4 m window around the base took 5,400
@@ -81,6 +93,11 @@ LOAD_RAMP = 0.3  # share of a shift over which a leg's load fades in or out
 LIFTED, DESCENT = 0.3, 0.7  # swing phases: lift done, descent begins (gait.swing_point)
 SHANK_HEIGHT = 0.05  # [m] a swing contact this far above the FOOT frame is the shank's
 SOLVER_ITERATIONS = 10
+#: Task-space feedback on the swing foot's horizontal error: the IK target leads the path by
+#: this multiple of the measured error, dividing the joint impedance's steady lag (the HAA's
+#: 0.5 cm inwards) by 1 + the gain.
+SWING_FEEDBACK = 1.0
+SWING_LEAD_LIMIT = 0.02  # [m] the largest lead (a swing's lag is under 2 cm; a blocked foot's not)
 #: Base roll/pitch feedback (:meth:`_Walker._tilt_corrected`): proportional gain, integral gain
 #: [1/s] and the integral's clamp [rad s] (at most 1.7 deg of correction from the integral).
 #: Chosen by measurement on 1 m flat walks (soft feet, 2 seeds, both planners): max raw tilt
@@ -130,6 +147,9 @@ class WalkConfig:
     checkpoint: str | Path | None = None
     log_period: float = 0.01  # [s]
     alpha_d: float = ALPHA_D  # [classes per metre] eq. 2's weight for "cnn" and "oracle"
+    # Coulomb friction of the foot-terrain pair: set on the feet's links, the terrain's is 1.0
+    # and Bullet multiplies the two (replicate.sim.robot.Robot)
+    friction: float = FRICTION
 
     def __post_init__(self) -> None:
         if self.foot not in FEET:
@@ -138,7 +158,15 @@ class WalkConfig:
             raise ValueError(f"unknown planner {self.planner!r}; choose one of {PLANNERS}")
         if isinstance(self.planner, str) and self.planner == "cnn" and self.checkpoint is None:
             raise ValueError("the cnn planner needs a checkpoint (a trained best.pt)")
-        positive = ("distance", "speed", "step_length", "swing_duration", "log_period", "clearance")
+        positive = (
+            "distance",
+            "speed",
+            "step_length",
+            "swing_duration",
+            "log_period",
+            "clearance",
+            "friction",
+        )
         for name in positive:
             if not _number(getattr(self, name)) > 0:
                 raise ValueError(f"{name} must be a positive number, got {getattr(self, name)!r}")
@@ -266,6 +294,8 @@ class WalkResult:
     fell: bool
     stuck: bool
     stop_reason: str
+    stop_cause: str  # a fall's or a stall's cause (replicate.sim.causes.CAUSES), "" otherwise
+    stop_detail: str  # its first event, in words
     max_abs_roll_deg: float  # after a 0.1 m moving average over travelled distance (metrics)
     max_abs_pitch_deg: float
     max_abs_roll_deg_raw: float
@@ -277,12 +307,19 @@ class WalkResult:
     log: pd.DataFrame
     footholds: pd.DataFrame
     slips: pd.DataFrame
+    stances: pd.DataFrame  # one row per base shift (steps.STANCE_COLUMNS)
     heightfield: Heightfield = field(repr=False)
     swing_collisions: int = 0  # swings that touched the terrain before their descent
     ik_failures: int = 0  # control ticks x legs whose target had no IK solution
     replans: int = 0  # times the base plan restarted from the measured pose
     joint_tracking_rms_deg: float = 0.0  # actuated joints' q* - q over the physics steps
     joint_tracking_max_deg: float = 0.0
+
+    events: tuple = ()  # replicate.sim.causes.Event of the walk, in time order
+
+    def events_of(self, cause: str) -> int:
+        """How many (step, leg) had an event of ``cause`` (:mod:`~replicate.sim.causes`)."""
+        return sum(e.cause == cause for e in self.events)
 
     @property
     def real_time_factor(self) -> float:
@@ -308,6 +345,8 @@ class WalkResult:
             "fell": self.fell,
             "stuck": self.stuck,
             "stop_reason": self.stop_reason,
+            "stop_cause": self.stop_cause,
+            "stop_detail": self.stop_detail,
             "steps": len(self.footholds),
             "max_slip_m": self.max_slip_m,
             "mean_slip_m": float(self.slips["slip_m"].mean()) if len(self.slips) else 0.0,
@@ -317,6 +356,9 @@ class WalkResult:
             "map_ms_median": _column_median(self.footholds, "map_ms"),
             "swing_collisions": self.swing_collisions,
             "ik_failures": self.ik_failures,
+            **{f"events_{c}": self.events_of(c) for c in causes.CAUSES[:-1]},
+            "walk_digest": walk_digest(self.footholds),
+            "median_tracking_m": _column_median(self.footholds, "tracking_m"),
             "replans": self.replans,
             "joint_tracking_rms_deg": self.joint_tracking_rms_deg,
             "joint_tracking_max_deg": self.joint_tracking_max_deg,
@@ -394,9 +436,16 @@ class _Walker:
         # the first patches are not blind where the robot's own body hides the ground.
         self.map.update((float(self.start[0]), float(self.start[1])), START_SCAN)
         ground = float(self.field.height_at(self.start[0], self.start[1]))
-        self.robot = Robot(self.client, config.foot, [*self.start, ground + SPAWN_HEIGHT])
+        self.robot = Robot(
+            self.client,
+            config.foot,
+            [*self.start, ground + SPAWN_HEIGHT],
+            friction=config.friction,
+        )
         self.mapper.robot = self.robot.id
         self.q_cmd = np.array([standing_pose(leg) for leg in LEGS])
+        self._swing_path: list[np.ndarray] = []  # the swing leg's last planned joint angles
+        self.landing: set[int] = set()  # legs that touched down and are not yet loaded
         self.standing_com = self.robot.model_com(self.q_cmd)  # the model's, base frame
         self.robot.reset_joints(self.q_cmd)
         self.robot.command(self.q_cmd)
@@ -405,7 +454,10 @@ class _Walker:
         self.direction = np.array([1.0, 0.0])  # the walk goes along +x
         # Time, logs and counters.
         self.t = 0.0
-        self.ticks = 0
+        self.ticks = 0  # physics steps
+        self.control_ticks = 0  # control updates (the 50 Hz checks count these: a phase of an
+        # odd number of physics steps would otherwise shift the checks off every physics step
+        # a multiple of BODY_CHECK_EVERY, for the whole next phase)
         self.log: list[tuple] = []
         self.footholds: list[dict] = []
         self.slips: list[dict] = []
@@ -429,7 +481,18 @@ class _Walker:
         self.tilt_integral = np.zeros(2)  # [rad s] of the roll/pitch error
         self.targets = self.robot.foot_positions(self.state)
         self.load = np.ones(len(LEGS))
-        self.stance_start = self.robot.sole_points()  # where each stance began
+        self.stance_start = self.robot.sole_points()  # where each loaded stance began
+        self.slide = np.zeros((len(LEGS), 3))  # [m] each loaded stance's sliding so far
+        self.anchors: list = [[] for _ in LEGS]  # the feet's contacts at the last check (Robot)
+        self.stance_t = np.zeros(len(LEGS))  # [s] when it began (the foot fully loaded)
+        self.stance_row = np.full(len(LEGS), -1)  # the footholds row it began at (-1: the start)
+        self.loaded = np.zeros(len(LEGS), dtype=bool)  # in a loaded stance (slip is measured)
+        self.stances: list[dict] = []  # the controller's stance of each shift (steps.py)
+        self.events: list[causes.Event] = []  # what can make the walk fall or stall (causes)
+        self.step_starts: list[float] = []  # [s] when each step began
+        self._flagged: set[tuple[str, str]] = set()  # (cause, leg) already recorded this step
+        self._support_min = math.inf  # the step's smallest centre-of-mass margin in its swing
+        self._reach_margin = math.nan  # the stance feet's smallest workspace margin at the shift
         self.nominals = {leg: self.targets[k, :2].copy() for k, leg in enumerate(LEGS)}
         self.nominal_height = float(SPAWN_HEIGHT)
         self.com_offset = np.zeros(2)
@@ -448,8 +511,11 @@ class _Walker:
                 if update is not None and update(k / n):
                     return True
                 self._control()
+                self.control_ticks += 1
                 if self._check_fall():
                     return True
+                if self.control_ticks % CHECK_EVERY == 0:
+                    self._monitor()
             self.robot.apply_torques()
             pb.stepSimulation(physicsClientId=self.client)
             self.t += TIME_STEP
@@ -463,16 +529,73 @@ class _Walker:
         legs keep their last target and are counted); the static feed-forward on the measured
         state with each leg's load share."""
         self.state = self.robot.base_state()
+        if self.landing:  # a landing foot yields vertically as its sole takes the load
+            feet = self.robot.foot_positions(self.state)
+            for j in self.landing:
+                self.targets[j, 2] = min(self.targets[j, 2], feet[j, 2])
         local = (self.targets - self.base_pos) @ self._tilt_corrected()
+        measured = (self.targets - self.state.position) @ self.state.rotation
         if self.swinging is not None:  # the swing foot tracks its path in the world
             k = self.swinging
-            local[k] = (self.targets[k] - self.state.position) @ self.state.rotation
+            error = self.targets[k] - self.robot.foot_positions(self.state)[k]
+            error[2] = 0.0  # horizontal: the descent ends on contact, not at a height
+            lead = SWING_FEEDBACK * error
+            size = float(np.linalg.norm(lead))
+            if size > SWING_LEAD_LIMIT:  # a foot held back by an obstacle is not pushed harder
+                lead *= SWING_LEAD_LIMIT / size
+            corrected = self.targets[k] + lead
+            local[k] = (corrected - self.state.position) @ self.state.rotation
+        # A foot carrying less than its full load (touched down and not yet loaded, or being
+        # unloaded before its swing) is held between the measured frame and the planned one in
+        # proportion to its load: the frames differ by the base's tracking error (up to the
+        # re-planning rule's 3 cm), which would otherwise jump the target of a foot that
+        # carries no weight and slide it.
+        partial = [j for j in range(len(LEGS)) if self.load[j] < 1.0 and j != self.swinging]
+        if partial:
+            w = self.load[partial, None]
+            local[partial] = w * local[partial] + (1 - w) * measured[partial]
         q, ok = inverse_legs(local)
+        if self.swinging is not None and not ok[self.swinging]:
+            # The feedback's lead must not push a reachable path out of reach: the path itself.
+            k = self.swinging
+            local[k] = measured[k]
+            q_path, ok_path = inverse_legs(local)
+            q[k], ok[k] = q_path[k], ok_path[k]
         previous = self.q_cmd.copy()
         self.q_cmd[ok] = q[ok]
         self.ik_failures += int((~ok).sum())
-        self.robot.command(self.q_cmd, (self.q_cmd - previous) / (CONTROL_EVERY * TIME_STEP))
-        self.robot.feedforward(self.state, self.robot.joint_positions(), self.load)
+        for j in np.flatnonzero(~ok):
+            if ("reach", LEGS[j]) not in self._flagged:
+                margin = float(workspace_margin(local[j][None], LEGS[j])[0])
+                role = "swing" if j == self.swinging else f"stance, load {self.load[j]:.2f}"
+                self._event(
+                    "reach",
+                    LEGS[j],
+                    f"{LEGS[j]}'s target has no IK solution ({self.phase}, {role}, "
+                    f"{margin * 100:+.1f} cm from the workspace border)",
+                )
+        dt = CONTROL_EVERY * TIME_STEP
+        self.robot.command(self.q_cmd, (self.q_cmd - previous) / dt)
+        qdd = np.zeros_like(self.q_cmd)
+        if self.swinging is not None:
+            qdd[self.swinging] = self._swing_acceleration(self.swinging, dt)
+        self.robot.feedforward(self.state, self.robot.joint_positions(), self.load, qdd)
+
+    def _swing_acceleration(self, k: int, dt: float) -> np.ndarray:
+        """The swing leg's joint accelerations ``(3,)`` [rad/s^2] along its path, for the
+        inertial feed-forward (:meth:`~replicate.sim.robot.Robot.feedforward`): the second
+        difference of the IK of the target in the *planned* base frame (still during a swing),
+        smooth where the measured frame's IK is not. Zero over a swing's first two ticks."""
+        local = (self.targets[k] - self.base_pos) @ self.base_rotation
+        q, ok = inverse_legs(np.repeat(local[None], 4, axis=0))
+        if not ok[k]:
+            self._swing_path = []
+            return np.zeros(3)
+        self._swing_path = [*self._swing_path[-2:], q[k]]
+        if len(self._swing_path) < 3:
+            return np.zeros(3)
+        before, now, after = self._swing_path
+        return (after - 2 * now + before) / dt**2
 
     def _tilt_corrected(self) -> np.ndarray:
         """The planned base rotation turned against the measured roll and pitch error (PI):
@@ -498,13 +621,40 @@ class _Walker:
         roll, pitch = state.rpy[0], state.rpy[1]
         if abs(roll) > FALL_TILT or abs(pitch) > FALL_TILT:
             self.stop = "fell: tilt"
-        elif self.ticks % BODY_CHECK_EVERY == 0:
+        elif self.control_ticks % CHECK_EVERY == 0:
             ground = float(self.field.height_at(state.position[0], state.position[1]))
             if state.position[2] - ground < FALL_HEIGHT:
                 self.stop = "fell: base low"
             elif self.robot.body_contact(self.terrain):
                 self.stop = "fell: body on the ground"
+                self._event("collision", "body", "the body or a thigh touched the ground")
         return self.stop is not None
+
+    def _event(self, cause: str, leg: str, detail: str) -> None:
+        """Record a :class:`~replicate.sim.causes.Event`, once per cause and leg per step."""
+        if (cause, leg) not in self._flagged:
+            self._flagged.add((cause, leg))
+            self.events.append(causes.Event(self.t, cause, detail))
+
+    def _monitor(self) -> None:
+        """The support and slip events (:mod:`~replicate.sim.causes`), at 50 Hz: in a swing, the
+        centre of mass's margin inside the stance soles' triangle; every loaded foot's slide."""
+        soles = self.robot.sole_points()
+        if self.phase == "swing" and self.swinging is not None:
+            stance = [j for j in range(len(LEGS)) if j != self.swinging]
+            com = self.robot.centre_of_mass()[:2]
+            margin = causes.triangle_margin(com, soles[stance, :2])
+            self._support_min = min(self._support_min, margin)
+            if margin < causes.SUPPORT_LIMIT:
+                self._event(
+                    "support",
+                    LEGS[self.swinging],
+                    f"centre of mass {margin * 100:.1f} cm inside the stance triangle",
+                )
+        self._measure_slide()
+        slide = np.linalg.norm(self.slide, axis=1)
+        for j in np.flatnonzero(self.loaded & (slide > causes.SLIP_LIMIT)):
+            self._event("slip", LEGS[j], f"{LEGS[j]} slid {slide[j] * 100:.1f} cm loaded")
 
     def _log(self) -> None:
         s = self.robot.base_state()
@@ -558,7 +708,10 @@ class _Walker:
         self.origin_x = float(self.state.position[0])
         self.targets = self.robot.foot_positions(self.state)
         self.stance_start = self.robot.sole_points()
-        self.start_soles = self.stance_start.copy()  # before the first touchdowns (steps.py)
+        self.slide[:] = 0.0
+        self.anchors = self.robot.contact_anchors(self.terrain)
+        self.stance_t[:] = self.t
+        self.loaded[:] = True
         self.nominals = {leg: self.targets[k, :2].copy() for k, leg in enumerate(LEGS)}
         self.base_pos = self.state.position.copy()
         self.base_rpy = _unwrap_rpy(self.state.rpy, 0.0)
@@ -569,6 +722,9 @@ class _Walker:
 
     def _step(self, step: int, leg: str) -> bool:
         k = LEGS.index(leg)
+        self.step_starts.append(self.t)
+        self._flagged.clear()
+        self._support_min = math.inf
         self._replan_if_off()
         nominal, fraction, margin = self._nominal(leg)
         if not self._shift(k, nominal):
@@ -584,6 +740,9 @@ class _Walker:
         self.collided = [*self.collided[1:], collided]
         self.swing_collisions += int(collided)
         self.footholds[-1]["swing_collision"] = collided
+        support = self._support_min if math.isfinite(self._support_min) else math.nan
+        self.footholds[-1]["reach_margin_m"] = self._reach_margin  # the stance's, at the shift
+        self.footholds[-1]["support_margin_m"] = support  # NaN: the swing had no 50 Hz check
         return True
 
     def _replan_if_off(self) -> None:
@@ -643,9 +802,25 @@ class _Walker:
         goal_rpy = _unwrap_rpy(goal_rpy, self.base_rpy[2])
         goal_z = float(self.targets[:, 2].mean()) + self.nominal_height
         start_pos, start_rpy = self.base_pos.copy(), self.base_rpy.copy()
-        goal = np.array([goal_xy[0], goal_xy[1], goal_z])
+        goal, self._reach_margin = gait.reach_height(
+            np.array([goal_xy[0], goal_xy[1], goal_z]),
+            _rotation(goal_rpy),
+            self.targets[stance],
+            [LEGS[j] for j in stance],
+        )
         self.phase, self.swing_leg = "shift", LEGS[k]
         arriving = [j for j in range(4) if self.load[j] < 1.0 and j != k]
+        # The stance the controller now uses: its feet (the targets) and the pose it aims at.
+        self.stances.append(
+            {
+                "after_row": len(self.footholds) - 1,
+                "leg": LEGS[k],
+                "t_start": self.t,
+                "t_end": math.nan,
+                "roll": float(goal_rpy[0]),
+                "pitch": float(goal_rpy[1]),
+            }
+        )
 
         def shift(tau: float) -> bool:
             blend = gait.smoothstep(tau)
@@ -657,7 +832,10 @@ class _Walker:
                 if self.load[j] >= 1.0:
                     self._settled(j)
                     arriving.remove(j)
-            self.load[k] = min(1.0, (1.0 - tau) / LOAD_RAMP)
+            unloading = min(1.0, (1.0 - tau) / LOAD_RAMP)
+            if unloading < 1.0 and self.loaded[k]:  # its loaded stance ends as unloading begins
+                self._end_stance(k)
+            self.load[k] = unloading
             return False
 
         distance = float(np.linalg.norm(goal - start_pos))
@@ -665,6 +843,9 @@ class _Walker:
             return False
         self.base_pos, self.base_rpy = goal, goal_rpy
         self.base_rotation = _rotation(goal_rpy)
+        self.stances[-1]["t_end"] = self.t
+        if self.loaded[k]:
+            self._end_stance(k)
         self.load[k] = 0.0
         for j in arriving:
             self.load[j] = 1.0
@@ -688,12 +869,17 @@ class _Walker:
         """A foot that touched down carries its full load: its stance begins where it now stands
         (a soft sole lands on its curved tips and rolls flat as it is loaded, the FOOT frame
         moving a few millimetres; that is not a slip), and its target follows."""
+        self.landing.discard(k)
         self.targets[k] = self.robot.foot_positions(self.robot.base_state())[k]
         self.stance_start[k] = self.robot.sole_points()[k]
-        rows = [row for row in self.footholds if row["leg"] == LEGS[k]]
+        self.slide[k] = 0.0
+        self.anchors[k] = self.robot.contact_anchors(self.terrain)[k]
+        self.stance_t[k], self.loaded[k] = self.t, True
+        rows = [r for r, row in enumerate(self.footholds) if row["leg"] == LEGS[k]]
+        self.stance_row[k] = rows[-1] if rows else -1
         if rows:  # where the foot came to stand
             x, y, z = self.stance_start[k]
-            rows[-1].update(
+            self.footholds[rows[-1]].update(
                 touchdown_x=x, touchdown_y=y, touchdown_z=z, sole_contacts=self._contact_points(k)
             )
 
@@ -745,10 +931,13 @@ class _Walker:
         with its shank at any time): a swing collision."""
         cfg, leg = self.config, LEGS[k]
         self.phase = "swing"
-        self._end_stance(k)
         lift = self.robot.foot_positions(self.robot.base_state())[k]
         land = foothold + np.array([0.0, 0.0, CONTACT_OFFSET])
-        apex = gait.swing_apex(lift, land, _terrain_max(self._patch, lift, land), cfg.clearance)
+        highest = _terrain_max(self._patch, lift, land)
+        apex = gait.swing_apex(lift, land, highest, cfg.clearance)
+        apex = gait.reachable_apex(
+            lift, land, apex, highest, self.robot.base_state(), LEGS[k], cfg.clearance
+        )
         self.touched = False
         collided, aimed = False, False
 
@@ -756,18 +945,20 @@ class _Walker:
             nonlocal collided, aimed, land
             if tau >= LIFTED and not aimed:  # aim the sole, hanging free now, at the foothold
                 base = self.robot.base_state()
-                sole = self.robot.foot_positions(base)[k] - self.robot.sole_points(base)[k]
+                sole = self.robot.foot_positions(base)[k] - self.robot.level_sole_points(base)[k]
                 land = foothold + np.array([sole[0], sole[1], CONTACT_OFFSET])
                 aimed = True
             self.targets[k] = gait.swing_point(lift, land, apex, tau)
             if tau > LIFTED and not collided:
                 collided = self._swing_collision(leg, self.targets[k], tau < DESCENT)
+                if collided:
+                    self._event("collision", leg, f"{leg}'s swing touched the terrain")
             if tau > DESCENT and self.robot.leg_force(self.terrain, leg) > TOUCHDOWN_FORCE:
                 self.touched = True
                 return True
             return False
 
-        self.swinging = k
+        self.swinging, self._swing_path = k, []
         ended = self._simulate(cfg.swing_duration, swing)
         if self.stop or ended:
             self.swinging = None
@@ -799,6 +990,7 @@ class _Walker:
         """The foot holds where it touched down (its target; its stance begins once it carries
         its load, :meth:`_settled`)."""
         self.targets[k] = self.robot.foot_positions(self.robot.base_state())[k]
+        self.landing.add(k)
         touchdown = self.robot.sole_points()[k]
         contact = self.touched or self.robot.leg_force(self.terrain, LEGS[k]) > 1.0
         self._sole_contacts = self._contact_points(k)
@@ -809,12 +1001,31 @@ class _Walker:
         links = self.robot.contact_links[LEGS[k]]
         return sum(c[3] in links for c in self.robot.leg_contacts(self.terrain, LEGS[k]))
 
+    def _measure_slide(self) -> None:
+        """Add each loaded foot's sliding since the last check (the travel of its contacts'
+        material points along the terrain, :meth:`~replicate.sim.robot.Robot.anchor_slide`) to
+        its stance's, and anchor the contacts anew."""
+        step = self.robot.anchor_slide(self.anchors)
+        self.slide[self.loaded] += step[self.loaded]
+        self.anchors = self.robot.contact_anchors(self.terrain)
+
     def _end_stance(self, k: int) -> None:
-        """A stance ends: the horizontal drift of the point the foot stands on
-        (:meth:`~replicate.sim.robot.Robot.sole_points`) since the stance began is its slip."""
-        end = self.robot.sole_points()[k]
-        slip = float(np.linalg.norm(end[:2] - self.stance_start[k, :2]))
-        self.slips.append({"t": self.t, "leg": LEGS[k], "slip_m": slip})
+        """A loaded stance ends (its foot begins to unload): how far the foot slid along the
+        terrain since it carried its full load (:meth:`_measure_slide`, summed at 50 Hz: the
+        contacts' material points, so a ball rolling or a sole rocking over the stance is not a
+        slip) is its slip; the loading before and the unloading after are not in it."""
+        self._measure_slide()
+        slip = float(np.linalg.norm(self.slide[k]))
+        self.slips.append(
+            {
+                "t": self.t,
+                "leg": LEGS[k],
+                "slip_m": slip,
+                "duration_s": self.t - float(self.stance_t[k]),
+                "row": int(self.stance_row[k]),
+            }
+        )
+        self.loaded[k] = False
 
     def _record(
         self, step, leg, nominal, fraction, margin, choice, foothold, touchdown, contact
@@ -837,6 +1048,9 @@ class _Walker:
                 "touchdown_x": touchdown[0],
                 "touchdown_y": touchdown[1],
                 "touchdown_z": touchdown[2],
+                "first_contact_x": touchdown[0],
+                "first_contact_y": touchdown[1],
+                "first_contact_z": touchdown[2],
                 "plan_hip_x": self._plan_hip[0],
                 "plan_hip_y": self._plan_hip[1],
                 "plan_hip_z": self._plan_hip[2],
@@ -858,7 +1072,12 @@ class _Walker:
             return table
         touchdown = table[["touchdown_x", "touchdown_y"]].to_numpy()
         nominal = table[["nominal_x", "nominal_y"]].to_numpy()
+        planned = table[["planned_x", "planned_y"]].to_numpy()
+        first = table[["first_contact_x", "first_contact_y"]].to_numpy()
         table["offset_m"] = np.hypot(*(touchdown - nominal).T)
+        table["moved_planned_m"] = np.hypot(*(planned - nominal).T)  # what the planner did
+        table["tracking_m"] = np.hypot(*(touchdown - planned).T)  # what the controller missed
+        table["settle_m"] = np.hypot(*(touchdown - first).T)  # of it, while the sole loaded
         measures = []
         for row, hip in zip(
             table.itertuples(index=False),
@@ -876,11 +1095,14 @@ class _Walker:
             measures.append((je_n, je_t, class_n, class_t))
         columns = ["j_e_nominal", "j_e_touchdown", "class_nominal", "class_touchdown"]
         table[columns] = np.array(measures, dtype=float)
-        slips = pd.DataFrame(self.slips, columns=["t", "leg", "slip_m"])
-        stances = steps.stance_measures(
-            table, log, slips, self.start_soles, self.nominal_stance, LEGS
-        )
-        return pd.concat([table, stances], axis=1)
+        per_stance = steps.stance_measures(len(table), self._slips_table(), self._stance_table(log))
+        return pd.concat([table, per_stance], axis=1)
+
+    def _slips_table(self) -> pd.DataFrame:
+        return pd.DataFrame(self.slips, columns=list(SLIP_COLUMNS))
+
+    def _stance_table(self, log: pd.DataFrame) -> pd.DataFrame:
+        return steps.stance_residuals(pd.DataFrame(self.stances), log)
 
     def _result(self, wall: float) -> WalkResult:
         columns = ["t", "x", "y", "z", "roll", "pitch", "yaw", "travelled", "phase", "swing_leg"]
@@ -896,6 +1118,9 @@ class _Walker:
             roll = pitch = np.array([])
             duration = 0.0
         stop = self.stop or "ended"
+        enough = len(self.step_starts) >= causes.WINDOW_STEPS
+        window = self.step_starts[-causes.WINDOW_STEPS] if enough else 0.0
+        cause = causes.stop_cause(stop, self.events, window)
         tracking = self.robot.tracking
         pb.disconnect(self.client)
         return WalkResult(
@@ -904,6 +1129,8 @@ class _Walker:
             fell=stop.startswith("fell"),
             stuck=stop.startswith("stuck"),
             stop_reason=stop,
+            stop_cause=cause,
+            stop_detail=causes.stop_detail(self.events, window, cause) if cause else "",
             max_abs_roll_deg=max_abs_deg(roll),
             max_abs_pitch_deg=max_abs_deg(pitch),
             max_abs_roll_deg_raw=max_abs_deg(walking["roll"].to_numpy()),
@@ -914,13 +1141,15 @@ class _Walker:
             planning_ms=self.planning_ms,
             log=log,
             footholds=self._footholds_table(log),
-            slips=pd.DataFrame(self.slips, columns=["t", "leg", "slip_m"]),
+            slips=self._slips_table(),
+            stances=self._stance_table(log),
             heightfield=self.field,
             swing_collisions=self.swing_collisions,
             ik_failures=self.ik_failures,
             replans=self.replans,
             joint_tracking_rms_deg=math.degrees(tracking.rms),
             joint_tracking_max_deg=math.degrees(tracking.max_abs),
+            events=tuple(self.events),
         )
 
 

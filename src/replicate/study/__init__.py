@@ -57,7 +57,7 @@ from replicate.sim.experiment import (
     walk_files,
     write_run,
 )
-from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within, step_means
+from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within, step_means, walk_digest
 from replicate.sim.walk import WalkConfig
 from replicate.sim.world import PLATFORM_START
 from replicate.storage import atomic_write_bytes
@@ -136,22 +136,38 @@ def study_checkpoint(profile, adopt: bool = True) -> Path | None:
 class Study:
     """A study's state: ``rows`` of the runs done (one per run, in condition order), ``todo``
     (condition, walk configuration, key) of the others, and ``stale``, committed rows whose key
-    no longer matches their condition (made by other code or another network: redone)."""
+    no longer matches their condition (made by other code or another network: redone), kept in
+    ``stale_rows`` until their rerun replaces them (the committed table never loses a walk
+    because the code moved on; notebook 07 draws them, marked stale, while no fresh row
+    exists)."""
 
     profile: Any
     checkpoint: Path | None
     rows: dict[str, dict[str, Any]] = field(default_factory=dict)
     todo: list[tuple[Condition, WalkConfig, str]] = field(default_factory=list)
     stale: list[str] = field(default_factory=list)
+    stale_rows: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def total(self) -> int:
         return len(self.rows) + len(self.todo)
 
-    def table(self) -> pd.DataFrame:
-        """The rows done, in condition order (:func:`study_conditions`)."""
+    def table(self, stale: bool = False) -> pd.DataFrame:
+        """The rows done, in condition order (:func:`study_conditions`); with ``stale``, the
+        committed stale rows not yet redone in their place, with a ``walk_digest`` from their
+        footholds where the row has none (:func:`~replicate.sim.metrics.walk_digest`)."""
         order = [c.stem for c in study_conditions(self.profile)]
-        return pd.DataFrame([self.rows[s] for s in order if s in self.rows])
+        rows = {**self.stale_rows, **self.rows} if stale else self.rows
+        table = pd.DataFrame([rows[s] for s in order if s in rows])
+        if len(table) and ("walk_digest" not in table or table["walk_digest"].isna().any()):
+            digests = [
+                row.get("walk_digest")
+                if isinstance(row.get("walk_digest"), str)
+                else walk_digest(load_footholds(self.profile, stem))
+                for stem, row in ((s, rows[s]) for s in order if s in rows)
+            ]
+            table["walk_digest"] = digests
+        return table
 
 
 def read_table(path: Path) -> pd.DataFrame:
@@ -193,6 +209,7 @@ def collect_study(profile, adopt: bool = True, record: bool = True) -> Study:
             continue
         if row is not None:
             study.stale.append(condition.stem)
+            study.stale_rows[condition.stem] = _typed(row)
         summary = stored_summary(runs_dir(profile), condition.stem, key)
         if summary is not None and record:
             folder = runs_dir(profile)
@@ -205,7 +222,7 @@ def collect_study(profile, adopt: bool = True, record: bool = True) -> Study:
             added = True
             continue
         study.todo.append((condition, config, key))
-    if record and (added or study.stale):
+    if record and added:
         write_table(study)
     return study
 
@@ -252,9 +269,10 @@ def _commit_footholds(
 
 
 def write_table(study: Study) -> Path:
-    """The study's table, atomically (the rows done, in condition order)."""
+    """The study's table, atomically (the rows done and the stale rows not yet redone, in
+    condition order)."""
     path = table_path(study.profile)
-    table = study.table()
+    table = study.table(stale=True)
     atomic_write_bytes(path, table.to_csv(index=False).encode())
     return path
 
@@ -271,6 +289,7 @@ def record_run(study: Study, condition: Condition, config: WalkConfig, key: str,
         raise RuntimeError(f"run {condition.stem} was already recorded: refusing to write it twice")
     write_run(runs_dir(study.profile), condition.stem, key, config, files)
     study.rows[condition.stem] = _commit_footholds(study.profile, condition, config, key, files)
+    study.stale_rows.pop(condition.stem, None)
     write_table(study)
     return study.rows[condition.stem]
 

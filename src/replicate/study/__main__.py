@@ -36,7 +36,14 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m replicate.study", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m replicate.study",
+        description=(
+            "Walk what of a profile's alpha_d study is not done yet, as Ray tasks on this "
+            "machine (a local instance on 127.0.0.1) or on a cluster, and commit each walk "
+            "under figures/<profile>/ (resumable)."
+        ),
+    )
     parser.add_argument("--profile", choices=sorted(PROFILES), default="study")
     parser.add_argument(
         "--address",
