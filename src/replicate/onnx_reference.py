@@ -34,6 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
+__all__ = [
+    "MIRROR",
+    "ReferenceChoice",
+    "ReferencePlanner",
+]
+
 #: Each leg's mirror onto the LF leg: (axis 0 = x, axis 1 = y), -1 flips (docs/conventions.md).
 MIRROR = {"LF": (1, 1), "RF": (1, -1), "LH": (-1, 1), "RH": (-1, -1)}
 

@@ -30,6 +30,12 @@ import numpy as np
 
 from replicate.maps import GROUND_BELOW_HIP, check_heights
 
+__all__ = [
+    "infeasible_reason",
+    "main",
+    "plan_patch",
+]
+
 LEGS = ("LF", "RF", "LH", "RH")
 #: [m] a map whose median height lies above this is not the ground below a standing robot's hip
 #: (ANYmal C stands 0.44-0.60 m above it): most likely a world-frame map.

@@ -60,6 +60,21 @@ from replicate.maps import (
 )
 from replicate.rebalance import ClassTable, default_class_table
 
+__all__ = [
+    "COST_RULES",
+    "PLANNER_KINDS",
+    "BaselineConfig",
+    "BaselinePlanner",
+    "CnnPlanner",
+    "FootholdChoice",
+    "OraclePlanner",
+    "check_cost_rule",
+    "check_height_range",
+    "expected_classes",
+    "load_planner",
+    "reachable_height_range",
+]
+
 
 @dataclass(frozen=True)
 class FootholdChoice:
