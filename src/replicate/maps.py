@@ -157,3 +157,79 @@ def check_elevation(elevation: np.ndarray) -> np.ndarray:
     if np.isinf(elevation).any():
         raise ValueError("elevation holds +-inf heights; mark missing cells with NaN instead")
     return elevation.astype(np.float64, copy=False)
+
+
+def from_grid_map(
+    layer: np.ndarray,
+    resolution: float,
+    position: tuple[float, float],
+    length: tuple[float, float],
+    start_index: tuple[int, int],
+    hip: tuple[float, float, float],
+    yaw: float = 0.0,
+    cells: int = 40,
+    patch_resolution: float = 0.02,
+) -> np.ndarray:
+    """The planners' hip-centred patch from a ROS grid_map layer (elevation_mapping's
+    ``elevation``, heights in the map frame).
+
+    grid_map's conventions (``grid_map_core/src/GridMapMath.cpp``: ``getPositionFromIndex``,
+    ``getIndexFromBufferIndex``; docs/conventions.md, "grid_map maps"): the layer is stored as a
+    circular buffer, its storage cell ``b`` holding the map's cell ``u = (b - start_index) mod
+    size``; the cell ``u = (0, 0)`` lies at the map's *maximal* corner, and ``u`` grows towards
+    -x (axis 0) and -y (axis 1): the centre of cell ``u`` is ``position + length / 2 -
+    resolution (u + 1/2)``, ``position`` being the map's centre in the map frame.
+
+    Parameters
+    ----------
+    layer : ndarray, shape (n0, n1)
+        The layer's matrix as stored (``map["elevation"]``), heights [m] in the map frame, NaN
+        where unknown.
+    resolution : float
+        grid_map's cell size [m].
+    position : (float, float)
+        The map's centre in the map frame [m] (``getPosition()``).
+    length : (float, float)
+        The map's side lengths [m] (``getLength()``, ``n * resolution``).
+    start_index : (int, int)
+        The circular buffer's start index (``getStartIndex()``; (0, 0) for a map never moved).
+    hip : (float, float, float)
+        The leg's hip in the map frame [m]: the patch is centred on its ``(x, y)`` and heights
+        are given relative to its ``z``.
+    yaw : float
+        The robot's heading in the map frame [rad]: the patch's axis 0 points along it.
+    cells, patch_resolution : int, float
+        The patch's size and cell size (the planners': 40 x 40, 0.02 m).
+
+    Returns
+    -------
+    ndarray, shape (cells, cells)
+        Heights [m] relative to the hip, axis 0 = x forward, NaN where the map does not reach or
+        knows nothing. Each patch cell takes the grid_map cell its centre falls in (nearest
+        cell, no interpolation).
+    """
+    layer = np.asarray(layer, dtype=np.float64)
+    if layer.ndim != 2 or layer.size == 0:
+        raise ValueError(f"the layer must be a 2-D matrix, got shape {layer.shape}")
+    resolution = check_resolution(resolution)
+    size = np.array(layer.shape)
+    length = np.asarray(length, dtype=float)
+    if length.shape != (2,) or not np.allclose(length, size * resolution, atol=resolution / 2):
+        raise ValueError(
+            f"length {tuple(length)} m does not fit a {layer.shape} layer at {resolution} m cells "
+            f"({tuple(size * resolution)} m)"
+        )
+    start = np.asarray(start_index, dtype=int)
+    if start.shape != (2,) or (start < 0).any() or (start >= size).any():
+        raise ValueError(f"start_index {start_index} lies outside the {layer.shape} buffer")
+    x, y = grid((cells, cells), patch_resolution)
+    c, s = np.cos(yaw), np.sin(yaw)
+    px = hip[0] + c * x - s * y
+    py = hip[1] + s * x + c * y
+    corner = np.asarray(position, dtype=float) + length / 2  # the maximal corner
+    u0 = np.floor((corner[0] - px) / resolution).astype(int)
+    u1 = np.floor((corner[1] - py) / resolution).astype(int)
+    inside = (u0 >= 0) & (u0 < size[0]) & (u1 >= 0) & (u1 < size[1])
+    b0 = (np.clip(u0, 0, size[0] - 1) + start[0]) % size[0]
+    b1 = (np.clip(u1, 0, size[1] - 1) + start[1]) % size[1]
+    return np.where(inside, layer[b0, b1], np.nan) - float(hip[2])
