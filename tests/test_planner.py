@@ -422,3 +422,21 @@ def test_the_default_class_table_is_the_default_datasets():
     table = default_class_table()
     assert table.lower.tolist() == rebalancing["rebalancing"]["class_lower"]
     assert table.upper.tolist() == rebalancing["rebalancing"]["class_upper"]
+
+
+def test_the_oracle_uses_the_footprint_it_is_given_and_the_network_refuses_another():
+    """A plateau 18 cm long, 3 cm high: the default 15.9 cm sole fits on it, a 31 cm sole
+    straddles its edges there, so the oracle's cost at the plateau's centre rises with the longer
+    sole and its choice moves; the network, trained on one footprint, refuses another."""
+    x = (np.arange(40) - 19.5) * 0.02
+    h = np.full((40, 40), -HIP)
+    h[(np.abs(x[:, None]) < 0.09) & (np.abs(x[None, :]) < 0.2)] += 0.03
+    oracle = OraclePlanner(alpha_d=5.0)
+    long_sole = FootShape(0.0, 0.0, length=0.31, width=FLAT.width)
+    short, long_ = oracle.plan(h, (20, 20), FLAT), oracle.plan(h, (20, 20), long_sole)
+    assert long_.cost_map[20, 20] > short.cost_map[20, 20] + 1.0
+    assert long_.index != short.index
+    torch.manual_seed(0)
+    cnn = CnnPlanner(FootholdNet(num_classes=5), merge_levels(np.ones(256), 5))
+    with pytest.raises(ValueError, match=r"trained on the 0\.159 x 0\.056 m footprint"):
+        cnn.plan(h, (20, 20), long_sole)

@@ -77,15 +77,22 @@ class LabelSpec:
     ) -> list[np.ndarray]:
         """``J_CNN = a_K J_K + a_e J_e`` (eq. 9) of one map for each foot; ``inf`` = infeasible.
 
-        ``J_K`` and the terrain fit do not depend on the foot: they are computed once.
+        ``J_K`` does not depend on the foot and the terrain fit only on its footprint: each is
+        computed once (per footprint), the fit over each foot's own ``length x width``.
         """
         from replicate.kinematics import kinematic_cost
 
         j_k = kinematic_cost(patch, leg, resolution, self.margin_scale)
-        fit = fit_terrain(patch, FLAT, resolution)
+        fits = {}
+        for foot in feet:
+            footprint = (foot.length, foot.width)
+            if footprint not in fits:
+                shape = FLAT if footprint == (FLAT.length, FLAT.width) else foot
+                fits[footprint] = fit_terrain(patch, shape, resolution)
         return [
             self.alpha_k * j_k
-            + self.alpha_e * cost_from_fit(fit, foot, CostWeights(), self.normalisers)
+            + self.alpha_e
+            * cost_from_fit(fits[foot.length, foot.width], foot, CostWeights(), self.normalisers)
             for foot in feet
         ]
 

@@ -63,6 +63,7 @@ from replicate.rebalance import ClassTable, default_class_table
 __all__ = [
     "COST_RULES",
     "PLANNER_KINDS",
+    "TRAINED_FOOTPRINT",
     "BaselineConfig",
     "BaselinePlanner",
     "CnnPlanner",
@@ -103,6 +104,10 @@ class FootholdChoice:
     cost_map: np.ndarray
     feasible: bool
 
+
+#: [m] the footprint every training foot had (``FootShape``'s default length x width): the only
+#: one the network scores.
+TRAINED_FOOTPRINT = (FootShape(0.0, 0.0).length, FootShape(0.0, 0.0).width)
 
 #: The rules turning class probabilities into a cost map (:func:`expected_classes`), the default
 #: first (docs/deviations.md, "CNN cost map").
@@ -450,6 +455,13 @@ class CnnPlanner(_Planner):
         if len(feet) != len(maps):
             raise ValueError(f"{len(maps)} maps but {len(feet)} feet")
         for foot in feet:
+            if (foot.length, foot.width) != TRAINED_FOOTPRINT:
+                raise ValueError(
+                    f"the network was trained on the {TRAINED_FOOTPRINT[0]} x "
+                    f"{TRAINED_FOOTPRINT[1]} m footprint, not {foot.length} x {foot.width} m: it "
+                    "cannot score another sole's length or width (the oracle, "
+                    "load_planner('oracle'), computes the analytic cost of any footprint)"
+                )
             if not foot.within_trained_range:
                 warnings.warn(
                     f"foot (C_p, C_r) = ({foot.cp}, {foot.cr}) lies outside the trained range "
