@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from replicate.cost import argmin_cell, distance_cost, foothold_total, smooth_cost
+from replicate.cost import (
+    NoFeasibleFoothold,
+    argmin_cell,
+    distance_cost,
+    foothold_total,
+    smooth_cost,
+)
 from replicate.foot import BALL, FLAT, SOFT, FootShape
 from replicate.labels import LabelSpec
 from replicate.maps import cell_position, mirror_index, mirror_map, position_cell
@@ -53,9 +59,11 @@ def test_baseline_leaves_a_slope_for_the_nearest_flat_disc_across_a_hole():
     assert chosen == pytest.approx(best)
     assert not np.isnan(h[choice.index])
     assert choice.position[2] == pytest.approx(-HIP + 0.01, abs=1e-9)  # flat disc mean + 1 cm
-    # Everything untraversable: the nominal foothold comes back.
+    # Everything untraversable: NoFeasibleFoothold, naming why, with the nominal as fallback.
     rough = _flat() + np.random.default_rng(0).normal(size=(40, 40)) * 0.2
-    fallback = planner.plan(rough, nominal, BALL)
+    with pytest.raises(NoFeasibleFoothold, match="wholly traversable") as raised:
+        planner.plan(rough, nominal, BALL)
+    fallback = raised.value.fallback
     assert not fallback.feasible and fallback.index == nominal
 
 
@@ -192,7 +200,9 @@ def test_cnn_planner_treats_heights_outside_the_trained_range_as_infeasible(tmp_
     cnn = CnnPlanner(model, table, height_range=(-0.8, 0.0))
     # Heights of -1.5 m (a pit below the leg's reach): J_K reaches nothing there, so neither may
     # the network; heights of -1e6 m are no hip-centred map in metres and are refused.
-    deep = cnn.plan(_flat(-1.5), (23, 27), BALL)
+    with pytest.raises(NoFeasibleFoothold, match="CnnPlanner") as raised:
+        cnn.plan(_flat(-1.5), (23, 27), BALL)
+    deep = raised.value.fallback
     assert not deep.feasible and deep.cost == np.inf and np.isinf(deep.cost_map).all()
     with pytest.raises(ValueError, match="expected heights in metres relative to the hip"):
         cnn.plan(_flat(-1e6), (23, 27), BALL)
@@ -211,12 +221,14 @@ def test_cnn_planner_treats_heights_outside_the_trained_range_as_infeasible(tmp_
     recorded = _checkpoint(tmp_path / "a.pt", model, table, height_range=[-0.7, -0.3])
     planner = CnnPlanner.from_checkpoint(recorded, optimise=False)
     assert planner.height_range == (-0.7, -0.3)
-    assert not planner.plan(_flat(-0.75), (23, 27), BALL).feasible
+    with pytest.raises(NoFeasibleFoothold, match="outside the network's height range"):
+        planner.plan(_flat(-0.75), (23, 27), BALL)
     old = _checkpoint(tmp_path / "b.pt", model, table)
     planner = CnnPlanner.from_checkpoint(old, optimise=False)
     lo, hi = planner.height_range
     assert planner.height_range == reachable_height_range() and -0.8 < lo < -0.7 and hi == 0.0
-    assert not planner.plan(_flat(-1.5), (23, 27), BALL).feasible
+    with pytest.raises(NoFeasibleFoothold):
+        planner.plan(_flat(-1.5), (23, 27), BALL)
     broken = _checkpoint(tmp_path / "c.pt", model, table, height_range=[float("nan"), 0.0])
     with pytest.raises(ValueError, match="height_range"):
         CnnPlanner.from_checkpoint(broken, optimise=False)
@@ -317,7 +329,10 @@ def test_oracle_and_baseline_give_the_results_recorded_before_the_latency_work()
                 assert chosen == tuple(d["oracle_index"][k, f, n])
         np.testing.assert_allclose(baseline.cost_map(h, SOFT), d["baseline_cost"][k], atol=1e-12)
         for n, leg in enumerate(legs):
-            choice = baseline.plan(h, nominal, SOFT, leg)
+            try:
+                choice = baseline.plan(h, nominal, SOFT, leg)
+            except NoFeasibleFoothold as err:
+                choice = err.fallback
             assert choice.index == tuple(d["baseline_index"][k, n])
             assert choice.feasible == d["baseline_feasible"][k, n]
 
@@ -440,3 +455,14 @@ def test_the_oracle_uses_the_footprint_it_is_given_and_the_network_refuses_anoth
     cnn = CnnPlanner(FootholdNet(num_classes=5), merge_levels(np.ones(256), 5))
     with pytest.raises(ValueError, match=r"trained on the 0\.159 x 0\.056 m footprint"):
         cnn.plan(h, (20, 20), long_sole)
+
+
+def test_every_planner_names_why_no_cell_is_feasible():
+    """All missing: every planner raises NoFeasibleFoothold saying so, with the nominal as the
+    fallback a walk goes on with."""
+    torch.manual_seed(0)
+    cnn = CnnPlanner(FootholdNet(num_classes=5), merge_levels(np.ones(256), 5))
+    for planner in (OraclePlanner(), BaselinePlanner(), cnn):
+        with pytest.raises(NoFeasibleFoothold, match="every cell is missing") as raised:
+            planner.plan(np.full((40, 40), np.nan), (20, 21), SOFT, "RH")
+        assert raised.value.fallback.index == (20, 21) and not raised.value.fallback.feasible

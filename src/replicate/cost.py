@@ -47,7 +47,14 @@ COEFFICIENT_NAMES = ("c0", "cx1", "cx2", "cy1", "cy2")
 
 
 class NoFeasibleFoothold(ValueError):
-    """Raised when a cost map has no finite (feasible) cell to choose."""
+    """Raised when a cost map has no finite (feasible) cell to choose; the message names why.
+    ``fallback``: what a caller that walks on may use instead (a planner's
+    :class:`~replicate.planner.FootholdChoice` at the nominal cell, ``feasible=False``), or
+    ``None``."""
+
+    def __init__(self, message: str, fallback: object = None) -> None:
+        super().__init__(message)
+        self.fallback = fallback
 
 
 @dataclass(frozen=True)

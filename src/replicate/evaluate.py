@@ -30,6 +30,7 @@ from replicate.cost import (
     ALPHA_D,
     SMOOTHING,
     CostNormalisers,
+    NoFeasibleFoothold,
     argmin_cell,
     foothold_total,
     terrain_cost,
@@ -343,7 +344,10 @@ def offline_comparison(
         for planner_name, planner in planners.items():
             picked, costs, dists, infeasible, none = [], [], [], 0, 0
             for k, patch in enumerate(patches):
-                choice = planner.plan(patch, nominal, foot, "LF")
+                try:
+                    choice = planner.plan(patch, nominal, foot, "LF")
+                except NoFeasibleFoothold as err:  # counted below; the nominal stands in
+                    choice = err.fallback
                 picked.append(choice.index)
                 none += not choice.feasible
                 if not np.isfinite(j_k[k][choice.index]):

@@ -233,3 +233,38 @@ def from_grid_map(
     b0 = (np.clip(u0, 0, size[0] - 1) + start[0]) % size[0]
     b1 = (np.clip(u1, 0, size[1] - 1) + start[1]) % size[1]
     return np.where(inside, layer[b0, b1], np.nan) - float(hip[2])
+
+
+#: [m] a map whose median height lies above this is not the ground below a standing robot's hip
+#: (ANYmal C stands 0.44-0.60 m above it): most likely a world-frame map.
+WORLD_FRAME_HINT = -0.25
+
+
+def infeasible_reason(elevation: np.ndarray, height_range: tuple[float, float] | None) -> str:
+    """Why no cell of ``elevation`` can be a foothold, as far as its heights tell: every cell
+    missing, most mapped cells outside the network's ``height_range`` (another frame or unit),
+    or neither (every cell is out of the leg's reach, or its terrain rules it out)."""
+    finite = np.isfinite(elevation)
+    if not finite.any():
+        return "every cell is missing (NaN): the map holds no heights"
+    if height_range is not None:
+        lo, hi = height_range
+        outside = finite & ((elevation < lo) | (elevation > hi))
+        if outside.sum() >= 0.5 * finite.sum():
+            return (
+                f"{outside.sum()} of {finite.sum()} mapped cells lie outside the network's height "
+                f"range [{lo:.3f}, {hi:.3f}] m (heights {np.nanmin(elevation):.3f} to "
+                f"{np.nanmax(elevation):.3f} m): expected heights in metres relative to the hip; "
+                f"the ground is near {GROUND_BELOW_HIP} m"
+            )
+    median = float(np.median(elevation[finite]))
+    if median > WORLD_FRAME_HINT:
+        return (
+            f"no cell is within the leg's reach, and the map's median height is {median:+.3f} m: "
+            f"expected heights in metres relative to the hip; the ground is near "
+            f"{GROUND_BELOW_HIP} m (a world-frame map? subtract the hip's height)"
+        )
+    return (
+        "no cell is feasible for this foot and leg: out of the leg's reach, or ruled out by "
+        "the terrain (the cost map is infeasible everywhere)"
+    )

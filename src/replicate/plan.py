@@ -28,48 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from replicate.maps import GROUND_BELOW_HIP, check_heights
+from replicate.maps import check_heights, infeasible_reason
 
 __all__ = [
-    "infeasible_reason",
     "main",
     "plan_patch",
 ]
 
 LEGS = ("LF", "RF", "LH", "RH")
-#: [m] a map whose median height lies above this is not the ground below a standing robot's hip
-#: (ANYmal C stands 0.44-0.60 m above it): most likely a world-frame map.
-WORLD_FRAME_HINT = -0.25
-
-
-def infeasible_reason(elevation: np.ndarray, height_range: tuple[float, float] | None) -> str:
-    """Why no cell of ``elevation`` can be a foothold, as far as its heights tell: every cell
-    missing, most mapped cells outside the network's ``height_range`` (another frame or unit),
-    or neither (every cell is out of the leg's reach, or its terrain rules it out)."""
-    finite = np.isfinite(elevation)
-    if not finite.any():
-        return "every cell is missing (NaN): the map holds no heights"
-    if height_range is not None:
-        lo, hi = height_range
-        outside = finite & ((elevation < lo) | (elevation > hi))
-        if outside.sum() >= 0.5 * finite.sum():
-            return (
-                f"{outside.sum()} of {finite.sum()} mapped cells lie outside the network's height "
-                f"range [{lo:.3f}, {hi:.3f}] m (heights {np.nanmin(elevation):.3f} to "
-                f"{np.nanmax(elevation):.3f} m): expected heights in metres relative to the hip; "
-                f"the ground is near {GROUND_BELOW_HIP} m"
-            )
-    median = float(np.median(elevation[finite]))
-    if median > WORLD_FRAME_HINT:
-        return (
-            f"no cell is within the leg's reach, and the map's median height is {median:+.3f} m: "
-            f"expected heights in metres relative to the hip; the ground is near "
-            f"{GROUND_BELOW_HIP} m (a world-frame map? subtract the hip's height)"
-        )
-    return (
-        "no cell is feasible for this foot and leg: out of the leg's reach, or ruled out by "
-        "the terrain (the cost map is infeasible everywhere)"
-    )
 
 
 def plan_patch(
@@ -105,11 +71,15 @@ def plan_patch(
         height_range = reference.height_range
         cost = choice.cost
     else:
+        from replicate.cost import NoFeasibleFoothold
         from replicate.foot import FootShape
         from replicate.planner import load_planner
 
         built = load_planner(planner, checkpoint)
-        chosen = built.plan(elevation, nominal, FootShape(*foot), leg)
+        try:
+            chosen = built.plan(elevation, nominal, FootShape(*foot), leg)
+        except NoFeasibleFoothold as err:
+            chosen = err.fallback
         feasible, cell, cost = chosen.feasible, chosen.index, chosen.cost
         height_range = getattr(built, "height_range", None)
     resolution = 0.02

@@ -40,6 +40,7 @@ from scipy import ndimage
 from replicate.cost import (
     ALPHA_D,
     SMOOTHING,
+    NoFeasibleFoothold,
     argmin_cell,
     check_alpha_d,
     check_nominal,
@@ -55,6 +56,7 @@ from replicate.maps import (
     check_heights,
     check_resolution,
     grid,
+    infeasible_reason,
     mirror_index,
     mirror_map,
 )
@@ -284,13 +286,17 @@ class _Planner:
         best = argmin_cell(total)
         index = best if best is not None else nominal
         x, y = cell_position(index, elevation.shape, self.resolution)
-        return FootholdChoice(
+        choice = FootholdChoice(
             index=index,
             position=(x, y, float(elevation[index])),
             cost=float(total[index]) if best is not None else math.inf,
             cost_map=cost,
             feasible=best is not None,
         )
+        if best is None:
+            reason = infeasible_reason(elevation, getattr(self, "height_range", None))
+            raise NoFeasibleFoothold(f"{type(self).__name__}: {reason}", fallback=choice)
+        return choice
 
 
 class OraclePlanner(_Planner):
@@ -715,9 +721,16 @@ class BaselinePlanner(_Planner):
                 position = (float(x[k]), float(y[k]), float(z[k]))
                 return FootholdChoice(index, position, float(dist[index]), cost, True)
         x, y = cell_position(nominal, elevation.shape, res)
-        return FootholdChoice(
+        fallback = FootholdChoice(
             nominal, (x, y, float(np.nan_to_num(elevation[nominal]))), math.inf, cost, False
         )
+        reason = infeasible_reason(elevation, None)
+        if reason.startswith("no cell is feasible"):
+            reason = (
+                f"no disc of {c.disc_radius} m within {c.search_radius} m of the nominal is "
+                "wholly traversable and within reach"
+            )
+        raise NoFeasibleFoothold(f"BaselinePlanner: {reason}", fallback=fallback)
 
 
 #: The planners :func:`load_planner` builds, by name.

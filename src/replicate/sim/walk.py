@@ -60,7 +60,7 @@ import pandas as pd
 import pybullet as pb
 from scipy.ndimage import maximum_filter
 
-from replicate.cost import ALPHA_D
+from replicate.cost import ALPHA_D, NoFeasibleFoothold
 from replicate.foot import get_foot
 from replicate.kinematics.model import LEGS, inverse_legs, leg_kinematics, standing_pose
 from replicate.kinematics.workspace import workspace_margin
@@ -901,7 +901,12 @@ class _Walker:
             self.stop = f"stuck: nominal foothold outside the map ({stall_cause(self.collided)})"
             return None, None
         t0 = time.perf_counter()
-        choice = self.planner.plan(elevation, cell, self.foot_shape, LEGS[k])
+        try:
+            choice = self.planner.plan(elevation, cell, self.foot_shape, LEGS[k])
+        except NoFeasibleFoothold as err:  # no cell feasible: the nominal, as the walk goes on
+            if err.fallback is None:
+                raise
+            choice = err.fallback
         self.planning_ms.append((time.perf_counter() - t0) * 1e3)
         # The step's parts [ms]: ray casts and patch, the whole plan, its network (CNN only).
         network_ms = getattr(self.planner, "network_ms", None)
