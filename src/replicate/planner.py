@@ -224,11 +224,13 @@ class _Planner:
         Returns
         -------
         FootholdChoice
-            The cell, its position [m], the cost; ``feasible=False`` (the nominal) when no cell
-            is feasible.
+            The cell, its position [m], the cost.
 
         Raises
         ------
+        NoFeasibleFoothold
+            When no cell is feasible, naming why; its ``fallback`` is the nominal's
+            :class:`FootholdChoice` (``feasible=False``), which a walk may go on with.
         ValueError
             A map that is not one, heights beyond +-2 m (millimetres, a world frame:
             :func:`replicate.maps.check_heights`), a nominal off the map, an unknown leg.
