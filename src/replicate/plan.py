@@ -28,14 +28,14 @@ from typing import Any
 
 import numpy as np
 
-from replicate.maps import check_heights, infeasible_reason
+from replicate.maps import MIRROR, cell_position, check_heights, infeasible_reason
 
 __all__ = [
     "main",
     "plan_patch",
 ]
 
-LEGS = ("LF", "RF", "LH", "RH")
+LEGS = tuple(MIRROR)  # LF, RF, LH, RH
 
 
 def plan_patch(
@@ -68,7 +68,7 @@ def plan_patch(
         choice = reference.plan(elevation, nominal, foot, leg)
         feasible = choice.cell is not None
         cell = choice.cell if feasible else tuple(nominal)
-        height_range = reference.height_range
+        height_range, resolution = reference.height_range, reference.resolution
         cost = choice.cost
     else:
         from replicate.cost import NoFeasibleFoothold
@@ -82,9 +82,8 @@ def plan_patch(
             chosen = err.fallback
         feasible, cell, cost = chosen.feasible, chosen.index, chosen.cost
         height_range = getattr(built, "height_range", None)
-    resolution = 0.02
-    x = (cell[0] - (elevation.shape[0] - 1) / 2) * resolution
-    y = (cell[1] - (elevation.shape[1] - 1) / 2) * resolution
+        resolution = built.resolution
+    x, y = cell_position(cell, elevation.shape, resolution)
     z = float(elevation[cell])
     out |= {
         "cell": [int(cell[0]), int(cell[1])],

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from replicate.kinematics.model import LEGS
+from replicate.kinematics.workspace import workspace_margin
 
 #: Crawl order for walking forward (free_gait's static walk).
 CRAWL = ("LH", "LF", "RH", "RF")
@@ -236,8 +237,6 @@ def reach_height(
     optimiser keeps the legs within reach. Only the height moves (:data:`REACH_OFFSETS`: the
     support triangle fixes x and y); when no height keeps every foot ``margin`` inside, the one
     with the largest smallest margin. Returns the position and that smallest margin [m]."""
-    from replicate.kinematics.workspace import workspace_margin
-
     candidates = np.asarray(position, dtype=float)[None] + REACH_OFFSETS[:, None] * [0, 0, 1]
     worst = np.full(len(candidates), np.inf)
     for foot, leg in zip(np.asarray(feet, dtype=float), legs, strict=True):
@@ -271,8 +270,6 @@ def reachable_apex(
     forward over a hump cannot lift as high as the full clearance asks, and a path the leg cannot
     follow stalls the swing on failed IK. ``apex`` itself when it is reachable or when no lower
     apex within those bounds is."""
-    from replicate.kinematics.workspace import workspace_margin
-
     floor = max(float(start[2]), float(end[2]), terrain_max + SWING_CLEARANCE_KEPT * clearance)
     candidates = np.arange(apex, floor - 1e-9, -0.01)
     if len(candidates) < 2:

@@ -136,8 +136,10 @@ def stance_measures(n_rows: int, slips: pd.DataFrame, stances: pd.DataFrame) -> 
     touchdown (:func:`stance_residuals`: the next shift's; NaN if none did). ``slips``: the
     walk's slips with their ``row``; ``stances``: :func:`stance_residuals`' table."""
     out = pd.DataFrame({"slip_m": np.full(n_rows, np.nan), "tilt_residual_deg": np.nan})
-    for frame, column in ((slips, "slip_m"), (stances, "tilt_residual_deg")):
-        key = "row" if frame is slips else "after_row"
+    for frame, key, column in (
+        (slips, "row", "slip_m"),
+        (stances, "after_row", "tilt_residual_deg"),
+    ):
         rows = frame[key].to_numpy(int) if len(frame) else np.zeros(0, dtype=int)
         keep = (rows >= 0) & (rows < n_rows)
         out.loc[rows[keep], column] = frame[column].to_numpy(float)[keep]

@@ -481,7 +481,6 @@ class _Walker:
         self.tilt_integral = np.zeros(2)  # [rad s] of the roll/pitch error
         self.targets = self.robot.foot_positions(self.state)
         self.load = np.ones(len(LEGS))
-        self.stance_start = self.robot.sole_points()  # where each loaded stance began
         self.slide = np.zeros((len(LEGS), 3))  # [m] each loaded stance's sliding so far
         self.anchors: list = [[] for _ in LEGS]  # the feet's contacts at the last check (Robot)
         self.stance_t = np.zeros(len(LEGS))  # [s] when it began (the foot fully loaded)
@@ -527,17 +526,19 @@ class _Walker:
     def _control(self) -> None:
         """Joint targets: every foot's target in the planned base frame through the IK (failed
         legs keep their last target and are counted); the static feed-forward on the measured
-        state with each leg's load share."""
+        state with each leg's load share, and the swing leg's inertial one."""
         self.state = self.robot.base_state()
-        if self.landing:  # a landing foot yields vertically as its sole takes the load
+        feet = None
+        if self.landing or self.swinging is not None:
             feet = self.robot.foot_positions(self.state)
+        if self.landing:  # a landing foot yields vertically as its sole takes the load
             for j in self.landing:
                 self.targets[j, 2] = min(self.targets[j, 2], feet[j, 2])
         local = (self.targets - self.base_pos) @ self._tilt_corrected()
         measured = (self.targets - self.state.position) @ self.state.rotation
         if self.swinging is not None:  # the swing foot tracks its path in the world
             k = self.swinging
-            error = self.targets[k] - self.robot.foot_positions(self.state)[k]
+            error = self.targets[k] - feet[k]
             error[2] = 0.0  # horizontal: the descent ends on contact, not at a height
             lead = SWING_FEEDBACK * error
             size = float(np.linalg.norm(lead))
@@ -639,9 +640,9 @@ class _Walker:
     def _monitor(self) -> None:
         """The support and slip events (:mod:`~replicate.sim.causes`), at 50 Hz: in a swing, the
         centre of mass's margin inside the stance soles' triangle; every loaded foot's slide."""
-        soles = self.robot.sole_points()
         if self.phase == "swing" and self.swinging is not None:
             stance = [j for j in range(len(LEGS)) if j != self.swinging]
+            soles = self.robot.sole_points()
             com = self.robot.centre_of_mass()[:2]
             margin = causes.triangle_margin(com, soles[stance, :2])
             self._support_min = min(self._support_min, margin)
@@ -707,7 +708,6 @@ class _Walker:
         self.state = self.robot.base_state()
         self.origin_x = float(self.state.position[0])
         self.targets = self.robot.foot_positions(self.state)
-        self.stance_start = self.robot.sole_points()
         self.slide[:] = 0.0
         self.anchors = self.robot.contact_anchors(self.terrain)
         self.stance_t[:] = self.t
@@ -871,14 +871,13 @@ class _Walker:
         moving a few millimetres; that is not a slip), and its target follows."""
         self.landing.discard(k)
         self.targets[k] = self.robot.foot_positions(self.robot.base_state())[k]
-        self.stance_start[k] = self.robot.sole_points()[k]
         self.slide[k] = 0.0
         self.anchors[k] = self.robot.contact_anchors(self.terrain)[k]
         self.stance_t[k], self.loaded[k] = self.t, True
         rows = [r for r, row in enumerate(self.footholds) if row["leg"] == LEGS[k]]
         self.stance_row[k] = rows[-1] if rows else -1
         if rows:  # where the foot came to stand
-            x, y, z = self.stance_start[k]
+            x, y, z = self.robot.sole_points()[k]
             self.footholds[rows[-1]].update(
                 touchdown_x=x, touchdown_y=y, touchdown_z=z, sole_contacts=self._contact_points(k)
             )

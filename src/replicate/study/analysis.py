@@ -18,6 +18,7 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, stats
 
+from replicate.sim.causes import CAUSES
 from replicate.sim.metrics import mean_interval
 
 #: (column of the study table, label) of each measure with an interval.
@@ -182,7 +183,7 @@ def outcome_rates(table: pd.DataFrame) -> pd.DataFrame:
                 row |= {f"{name}_low": low, f"{name}_high": high}
             if "stop_cause" in group:
                 causes = group["stop_cause"].fillna("").astype(str)
-                for cause in ("reach", "support", "slip", "collision", "other"):
+                for cause in CAUSES:
                     row[f"cause_{cause}"] = int((causes == cause).sum())
             if planner != "baseline" and len(baseline):
                 failed = int(outcomes["not_crossed"].sum())
