@@ -83,11 +83,16 @@ def main() -> None:
     loop = median_seconds(lambda: per_cell_loop(patch), 1)
     # Same answer: where Pinocchio reaches a cell within joint limits, ours says reachable.
     error = per_cell_loop(patch)
-    ours_reach = leg_kinematics("LF").inverse(
-        leg_kinematics("LF").hip
-        + np.stack([*grid(patch.shape, 0.02), patch + leg_kinematics("LF").contact_offset], -1)
-        .reshape(-1, 3)
-    )[1].reshape(patch.shape)
+    ours_reach = (
+        leg_kinematics("LF")
+        .inverse(
+            leg_kinematics("LF").hip
+            + np.stack(
+                [*grid(patch.shape, 0.02), patch + leg_kinematics("LF").contact_offset], -1
+            ).reshape(-1, 3)
+        )[1]
+        .reshape(patch.shape)
+    )
     agree = float(((error < 1e-6) == ours_reach).mean())
 
     kin = leg_kinematics("LF")

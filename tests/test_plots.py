@@ -15,6 +15,7 @@ from matplotlib.colors import to_rgba, to_rgba_array
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
+from replicate.calibration import reliability_curve
 from replicate.foot import PRESETS, training_feet, unseen_feet
 from replicate.labels import INFEASIBLE
 from replicate.maps import cell_position
@@ -181,6 +182,23 @@ CASES = {
     ),
     "plot_planner_choices": lambda: network_plots.plot_planner_choices(
         _labels()[0].astype(np.float64), _choices(), (8, 8), RES
+    ),
+    "plot_reliability": lambda: network_plots.plot_reliability(
+        {"network": reliability_curve(_rng().uniform(0, 15, 500), _rng().uniform(0, 15, 500))}
+    ),
+    "plot_contrast": lambda: network_plots.plot_contrast(
+        {
+            where: {
+                foot: {
+                    "spread_ratio_5cm": [0.5, 0.4, 0.6],
+                    "spread_ratio_10cm": [0.7, 0.6, 0.8],
+                    "slope": [0.9, 0.8, 1.0],
+                    "realised_share": [0.6, float("nan"), float("nan")],
+                }
+                for foot in ("ball", "soft")
+            }
+            for where in ("test", "platform")
+        }
     ),
     "plot_platform": lambda: platform_plots.plot_platform(_field()),
     "plot_roll_pitch": lambda: platform_plots.plot_roll_pitch(

@@ -63,7 +63,7 @@ from replicate.shards import (
     write_shard,
 )
 from replicate.storage import atomic_write_json, package_versions, read_json
-from replicate.terrain import world_map
+from replicate.terrain import TERRAIN_FAMILIES, world_map
 
 DATASET_VERSION = 2  # bump when the synthesis changes (2: self-collision, hip heights)
 
@@ -92,6 +92,9 @@ class DatasetConfig:
     quantisation_percentile: float = 99.0
     margin_scale: float = MARGIN_SCALE  # [m] of J_K = exp(-K_M / margin_scale)
     version: int = field(default=DATASET_VERSION)
+    # the world map's tile kinds (replicate.terrain.TERRAIN_FAMILIES): "paper" (Sec. IV-B's) or
+    # "wide" (issue 38); left out of the key when "paper", so older datasets keep theirs
+    terrain_families: str = "paper"
 
     @classmethod
     def from_profile(cls, profile: str | Profile, **overrides: Any) -> DatasetConfig:
@@ -118,9 +121,17 @@ class DatasetConfig:
             raise ValueError(f"split_fractions must sum to 1, got {self.split_fractions}")
         if self.world_cells < 2 * self.patch_cells:
             raise ValueError("the world map must be at least twice the patch size")
+        if self.terrain_families not in TERRAIN_FAMILIES:
+            raise ValueError(
+                f"unknown terrain_families {self.terrain_families!r}; "
+                f"choose one of {sorted(TERRAIN_FAMILIES)}"
+            )
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        out = asdict(self)
+        if out["terrain_families"] == "paper":
+            del out["terrain_families"]
+        return out
 
     @property
     def key(self) -> str:
@@ -150,7 +161,8 @@ def _rng(config: DatasetConfig, *stream: int) -> np.random.Generator:
 
 def make_world(config: DatasetConfig) -> np.ndarray:
     """The world map of the dataset (heights above the ground) [m]."""
-    heights, _ = world_map(_rng(config, 0), config.world_cells, config.resolution)
+    kinds = TERRAIN_FAMILIES[config.terrain_families]
+    heights, _ = world_map(_rng(config, 0), config.world_cells, config.resolution, kinds=kinds)
     return heights
 
 
@@ -223,9 +235,7 @@ def split_of_patches(config: DatasetConfig) -> np.ndarray:
     return split
 
 
-def build_shard(
-    config: DatasetConfig, name: str, spec: LabelSpec
-) -> dict[str, np.ndarray]:
+def build_shard(config: DatasetConfig, name: str, spec: LabelSpec) -> dict[str, np.ndarray]:
     """The arrays of shard ``name``: a pure function of (config, shard name, label spec)."""
     kind, index = name.split("_")
     k = int(index)
@@ -304,8 +314,14 @@ def synthesize(
     workers: int = 1,
     rebuild: Sequence[str] = (),
     progress: bool = True,
+    spec: LabelSpec | None = None,
 ) -> Path:
     """Build (or complete) the dataset of ``config`` under ``out_dir``; returns ``out_dir``.
+
+    ``spec``: the labels' spec to adopt instead of calibrating on this config's world (another
+    dataset's :attr:`~replicate.shards.Dataset.label_spec`), so that two datasets' labels are on
+    one scale (issue 38's wider terrain families against the paper's); recorded as this
+    dataset's calibration.
 
     Complete shards are verified against their SHA-256 and skipped; missing ones (never written,
     or interrupted: a temporary folder is discarded) are built. A corrupt shard raises
@@ -334,12 +350,16 @@ def synthesize(
         )
     with one_thread(), _pool(workers) as pool:
         if state is None:
-            spec = pool.submit(_calibrate_task, config).result()
-            atomic_write_json(
-                state_path, {"config_key": config.key, "label_spec": spec.as_dict()}
-            )
+            spec = spec or pool.submit(_calibrate_task, config).result()
+            atomic_write_json(state_path, {"config_key": config.key, "label_spec": spec.as_dict()})
         else:
-            spec = LabelSpec.from_dict(state["label_spec"])
+            recorded = LabelSpec.from_dict(state["label_spec"])
+            if spec is not None and spec.as_dict() != recorded.as_dict():
+                raise ValueError(
+                    f"{out_dir} was labelled with another label spec than the one given; "
+                    "delete it or choose another folder"
+                )
+            spec = recorded
 
         digests: dict[str, str] = {}
         todo = []

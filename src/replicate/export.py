@@ -12,8 +12,10 @@ the heights the network was trained on, the input normalisation, the selection p
 eq. 1 and the rule turning probabilities into a cost map (``cost_rule``, one of
 :data:`replicate.planner.COST_RULES`: by default the expected class index over the feasible
 classes, renormalised, ``inf`` where the infeasible class is the most likely; files written
-before the key plan with the default), and the digest of the weights it was exported from
-(``model_sha256``, :func:`replicate.checkpoint.state_digest`), which tells a stale file.
+before the key plan with the default), the monotone map of the ``"calibrated"`` rule
+(``calibration``: knots ``x``, ``y``, or null; :mod:`replicate.monotone`), and the digest of
+the weights it was exported from (``model_sha256``, :func:`replicate.checkpoint.state_digest`),
+which tells a stale file.
 
 Planning from it needs neither the training code nor PyTorch's model code::
 
@@ -52,6 +54,7 @@ import numpy as np
 import torch
 
 from replicate.checkpoint import state_digest
+from replicate.monotone import MonotoneMap
 from replicate.planner import CnnPlanner
 from replicate.rebalance import ClassTable
 from replicate.storage import atomic_write
@@ -71,6 +74,7 @@ METADATA_KEYS = (
     "alpha_d",
     "smoothing",
     "cost_rule",
+    "calibration",
     "model_sha256",
     "inputs",
     "outputs",
@@ -199,6 +203,7 @@ def export_onnx(checkpoint: str | Path | CnnPlanner, path: str | Path | None = N
         "alpha_d": planner.alpha_d,
         "smoothing": planner.smoothing,
         "cost_rule": planner.cost_rule,
+        "calibration": None if planner.calibration is None else planner.calibration.as_dict(),
         "model_sha256": state_digest(model.state_dict()),
         "inputs": {
             "elevation": f"(B, 1, {n}, {n}) float32, heights relative to the hip [m], axis 2 = x;"
@@ -256,11 +261,13 @@ def is_current(path: str | Path, planner: CnnPlanner) -> bool:
     except (OSError, ValueError):  # missing, unreadable, another format or not ONNX at all
         return False
     height_range = None if planner.height_range is None else list(planner.height_range)
+    calibration = None if planner.calibration is None else planner.calibration.as_dict()
     return (
         planner.eager is not None
         and meta.get("model_sha256") == state_digest(planner.eager.state_dict())
         and meta.get("class_table") == planner.table.as_dict()
         and meta.get("height_range") == height_range
+        and meta.get("calibration") == calibration
     )
 
 
@@ -337,6 +344,8 @@ class OnnxPlanner(CnnPlanner):
         selection.setdefault("resolution", meta["resolution"])
         if "cost_rule" in meta:
             selection.setdefault("cost_rule", meta["cost_rule"])
+        if meta.get("calibration") is not None:
+            selection.setdefault("calibration", MonotoneMap.from_dict(meta["calibration"]))
         super().__init__(
             _NoModel(),
             ClassTable.from_dict(meta["class_table"]),

@@ -18,6 +18,8 @@ for reading, and the package's planner is the implementation the experiments use
 3. the graph gives class probabilities ``(1, C, 40, 40)``; the cost rule of the file's
    ``cost_rule`` turns them into a cost on the fractional class index, ``inf`` where the most
    likely class is the infeasible one (the last) and where step 2 found a cell infeasible;
+   rule ``"calibrated"`` takes the feasible expectation through the file's ``calibration``, the
+   piecewise-linear map through its knots ``(x, y)``, constant beyond the end knots;
 4. the 5 x 5 moving average (``smoothing``): infeasible cells count as the map's largest finite
    cost, the border repeats the edge cells, and infeasible cells stay ``inf``;
 5. eq. 2's distance term ``alpha_d x resolution x |(i, j) - (i_n, j_n)|`` (classes per metre
@@ -75,6 +77,9 @@ class ReferencePlanner:
         self.alpha_d = float(self.metadata["alpha_d"])
         self.smoothing = int(self.metadata["smoothing"])
         self.cost_rule = self.metadata.get("cost_rule", "feasible_expectation")
+        self.calibration = self.metadata.get("calibration")
+        if self.cost_rule == "calibrated" and self.calibration is None:
+            raise ValueError(f"{path}: cost_rule 'calibrated' but no calibration in its metadata")
 
     def cost_map(self, elevation: np.ndarray, foot: tuple[float, float]) -> np.ndarray:
         """Steps 2 and 3 on an LF-frame map ``(40, 40)`` [m]: the cost on the fractional class
@@ -106,6 +111,8 @@ class ReferencePlanner:
             expected = np.einsum("chw,c->hw", p[:-1], index[:-1]) / np.where(
                 infeasible, 1.0, weight
             )
+            if self.cost_rule == "calibrated":  # through the monotone map's knots
+                expected = np.interp(expected, self.calibration["x"], self.calibration["y"])
         return np.where(infeasible | missing | outside, np.inf, expected)
 
     def smooth(self, cost: np.ndarray) -> np.ndarray:

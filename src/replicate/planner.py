@@ -60,6 +60,7 @@ from replicate.maps import (
     mirror_index,
     mirror_map,
 )
+from replicate.monotone import MonotoneMap
 from replicate.rebalance import ClassTable, default_class_table
 
 __all__ = [
@@ -112,8 +113,9 @@ class FootholdChoice:
 TRAINED_FOOTPRINT = (FootShape(0.0, 0.0).length, FootShape(0.0, 0.0).width)
 
 #: The rules turning class probabilities into a cost map (:func:`expected_classes`), the default
-#: first (docs/deviations.md, "CNN cost map").
-COST_RULES = ("feasible_expectation", "expected_level")
+#: first (docs/deviations.md, "CNN cost map"); ``"calibrated"`` needs the checkpoint's
+#: calibration (:mod:`replicate.calibration`, issue 38).
+COST_RULES = ("feasible_expectation", "expected_level", "calibrated")
 
 
 def check_cost_rule(rule: str) -> str:
@@ -122,7 +124,9 @@ def check_cost_rule(rule: str) -> str:
     return rule
 
 
-def expected_classes(probabilities: np.ndarray, rule: str = COST_RULES[0]) -> np.ndarray:
+def expected_classes(
+    probabilities: np.ndarray, rule: str = COST_RULES[0], calibration: MonotoneMap | None = None
+) -> np.ndarray:
     """Cost maps ``(N, H, W)`` on the fractional class index from class probabilities
     ``(N, C, H, W)`` (the network's expected cost, Sec. IV-A, on the scale eq. 2's ``alpha_d`` is
     stated in); ``inf`` where the most likely class is the infeasible one (the last), under
@@ -135,12 +139,24 @@ def expected_classes(probabilities: np.ndarray, rule: str = COST_RULES[0]) -> np
       not a share of the infeasible class;
     - ``"expected_level"`` (the older rule, its name kept): the expectation over every class
       index with the infeasible class at its own index ``C - 1``, one above the costliest
-      feasible class.
+      feasible class;
+    - ``"calibrated"``: the feasible expectation through ``calibration``, a monotone map onto
+      the mean true class fit on the validation split (:class:`replicate.monotone.
+      MonotoneMap`, :mod:`replicate.calibration`, issue 38): where the network's expectation
+      shrinks toward the middle classes, the map stretches it back to the labels' contrast.
     """
+    rule = check_cost_rule(rule)
+    if rule == "calibrated":
+        if calibration is None:
+            raise ValueError(
+                "cost_rule 'calibrated' needs a calibration (a MonotoneMap); a checkpoint "
+                "carries one after replicate.calibration.calibrate_checkpoint"
+            )
+        return calibration(expected_classes(probabilities, "feasible_expectation"))
     n_classes = probabilities.shape[1]
     index = np.arange(n_classes, dtype=np.float64)
     infeasible = probabilities.argmax(axis=1) == n_classes - 1
-    if check_cost_rule(rule) == "expected_level":
+    if rule == "expected_level":
         expected = np.einsum("nchw,c->nhw", probabilities, index)
     else:
         feasible = probabilities[:, :-1]
@@ -358,7 +374,8 @@ class CnnPlanner(_Planner):
 
     ``cost_rule``: how class probabilities become a cost map, one of :data:`COST_RULES`
     (:func:`expected_classes`): the expected class index over the feasible classes, renormalised
-    (default), or the older expectation over every class index.
+    (default), the older expectation over every class index, or the feasible expectation through
+    ``calibration`` (``"calibrated"``; :meth:`from_checkpoint` reads the checkpoint's).
 
     ``threads``: PyTorch's intra-op threads while the network runs (set for the call, then
     restored). One by default: at batch 1 a second thread gains little on an idle 2-core CPU and
@@ -382,6 +399,7 @@ class CnnPlanner(_Planner):
         height_range: tuple[float, float] | None = None,
         threads: int | None = 1,
         cost_rule: str = COST_RULES[0],
+        calibration: MonotoneMap | None = None,
     ) -> None:
         if not isinstance(table, ClassTable):
             raise TypeError(f"table must be a ClassTable, got {type(table).__name__}")
@@ -403,6 +421,14 @@ class CnnPlanner(_Planner):
             raise ValueError(f"threads must be a positive int or None, got {threads!r}")
         self.threads = threads
         self.cost_rule = check_cost_rule(cost_rule)
+        if calibration is not None and not isinstance(calibration, MonotoneMap):
+            raise TypeError(f"calibration must be a MonotoneMap, got {type(calibration).__name__}")
+        if self.cost_rule == "calibrated" and calibration is None:
+            raise ValueError(
+                "cost_rule 'calibrated' needs a calibration: this checkpoint carries none "
+                "(replicate.calibration.calibrate_checkpoint fits one on its validation split)"
+            )
+        self.calibration = calibration
         self.network_ms: float | None = None
 
     @classmethod
@@ -422,7 +448,8 @@ class CnnPlanner(_Planner):
           ``optimise=False``, the older spelling.
 
         Its ``height_range`` is the checkpoint's (the training inputs' ``[min, max]``), else
-        :func:`reachable_height_range`; a ``height_range`` keyword overrides both.
+        :func:`reachable_height_range`; a ``height_range`` keyword overrides both. Its
+        ``calibration`` is the checkpoint's (``"calibration"``), when it carries one.
         """
         from replicate.checkpoint import load_checkpoint, model_from_checkpoint
         from replicate.export import check_backend, onnx_planner
@@ -444,6 +471,8 @@ class CnnPlanner(_Planner):
                 raise ValueError(
                     f"{path}: the checkpoint's height_range is unusable: {err}"
                 ) from None
+        if "calibration" not in selection and ckpt.get("calibration") is not None:
+            selection["calibration"] = MonotoneMap.from_dict(ckpt["calibration"])
         net = optimise_for_inference(model) if backend == "torchscript" else model
         return cls(net, table, patch_cells=model.config.patch_cells, eager=model, **selection)
 
@@ -493,7 +522,8 @@ class CnnPlanner(_Planner):
         start = time.perf_counter()
         p = self.probabilities(filled, f)
         self.network_ms = (time.perf_counter() - start) * 1e3
-        return np.where(missing | outside, np.inf, expected_classes(p, self.cost_rule))
+        costs = expected_classes(p, self.cost_rule, self.calibration)
+        return np.where(missing | outside, np.inf, costs)
 
     def probabilities(self, elevations: np.ndarray, feet: np.ndarray) -> np.ndarray:
         """Class probabilities ``(N, C, H, W)`` of the network's inputs: elevations

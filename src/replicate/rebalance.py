@@ -274,6 +274,26 @@ def rebalance_dataset(
     return result
 
 
+def adopt_classes(dataset_dir: str | Path, source_dir: str | Path) -> Path:
+    """Give a dataset another dataset's class table and weights (its ``classes.json``, stamped
+    with this dataset's key), so that networks trained on the two predict one set of classes:
+    issue 38's wider terrain families are labelled on the paper's scale (``synthesize(...,
+    spec=...)``) and classed by the paper's table. Raises when the two label specs differ."""
+    from replicate.shards import Dataset
+    from replicate.storage import read_json
+
+    dataset_dir, source_dir = Path(dataset_dir), Path(source_dir)
+    data, source = Dataset(dataset_dir), Dataset(source_dir)
+    if data.label_spec.as_dict() != source.label_spec.as_dict():
+        raise ValueError(f"{dataset_dir} and {source_dir} have other label specs: classes differ")
+    classes = read_json(source_dir / CLASSES_FILE)
+    if classes.get("dataset_config_key") != source.metadata["config_key"]:
+        raise ValueError(f"{source_dir / CLASSES_FILE} belongs to another dataset")
+    classes["dataset_config_key"] = data.metadata["config_key"]
+    classes["adopted_from"] = source.metadata["config_key"]
+    return atomic_write_json(dataset_dir / CLASSES_FILE, classes)
+
+
 def read_classes(dataset_dir: str | Path, dataset_config_key: str) -> tuple[ClassTable, np.ndarray]:
     """The class table and weights of ``classes.json``; ``ValueError`` when it belongs to another
     dataset (rerun the rebalancing, notebook 03)."""

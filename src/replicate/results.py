@@ -313,6 +313,28 @@ def _pitch_roll(row: dict[str, Any]) -> str:
     )
 
 
+def _interval(values: list[float]) -> str:
+    v, lo, hi = values
+    return f"{v:.2f} [{lo:.2f}, {hi:.2f}]" if lo == lo else f"{v:.2f}"
+
+
+def _contrast(*measures: str) -> Callable[[dict[str, Any]], str]:
+    """Notebook 05's CNN-against-oracle numbers of one cost rule (issue 38): per set of maps
+    and foot, each measure's value [95 % interval]."""
+
+    def render(by_where: dict[str, Any]) -> str:
+        parts = []
+        for where, by_foot in by_where.items():
+            cells = [
+                f"{foot} " + ", ".join(_interval(s[m]) for m in measures)
+                for foot, s in by_foot.items()
+            ]
+            parts.append(f"{where} maps: " + "; ".join(cells))
+        return " | ".join(parts)
+
+    return render
+
+
 ROWS: tuple[Row, ...] = (
     Row(
         "Foot models (Fig. 3): (C_p, C_r) of ball, flat, soft [1/m]",
@@ -411,6 +433,30 @@ ROWS: tuple[Row, ...] = (
         lambda v: f"{v:.2f} ms per whole map (vectorised)",
         PAPER["latency_baseline"],
         "ours evaluates every candidate of the map at once",
+    ),
+    Row(
+        "The CNN against the oracle (issue 38): share of the oracle's J_e gain over the "
+        "baseline that the CNN's choices realise at alpha_d 35, per foot",
+        ("05_rmse_heatmap.contrast.feasible_expectation",),
+        _contrast("realised_share"),
+        "not in the paper",
+        "1 = all of the oracle's gain; test patches and the platform's maps as walked; 95 % "
+        "bootstrap interval over maps",
+    ),
+    Row(
+        "The CNN's cost-map contrast against the oracle's: median spread ratio within 5 cm "
+        "and 10 cm of the nominal, median slope of the CNN's cost on the oracle's",
+        ("05_rmse_heatmap.contrast.feasible_expectation",),
+        _contrast("spread_ratio_5cm", "spread_ratio_10cm", "slope"),
+        "not in the paper",
+        "1 = the oracle's contrast (replicate.contrast); 95 % bootstrap intervals",
+    ),
+    Row(
+        "The calibrated cost rule (isotonic map fit on validation): realised share per foot",
+        ("05_rmse_heatmap.contrast.calibrated",),
+        _contrast("realised_share"),
+        "not in the paper",
+        "cost_rule='calibrated' (replicate.calibration); the same maps",
     ),
     Row(
         "Ball feet on the platform, ours (CNN): max abs. pitch, roll [deg]",

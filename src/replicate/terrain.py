@@ -105,8 +105,14 @@ def example_patch(
 #: Bounds of the world map (paper Sec. IV-B): highest obstacle and lowest point [m].
 WORLD_MAX_HEIGHT = 0.8
 WORLD_MIN_HEIGHT = -0.07
-#: Tile kinds of the world map, each a small generator below.
+#: Tile kinds of the world map, each a small generator below: the paper's families (Sec. IV-B).
 TILE_KINDS = ("flat", "steps", "blocks", "hollows", "holes", "bumps", "rocks", "rough", "slope")
+#: The wider families (issue 38): :data:`TILE_KINDS` plus tiles of small mixed features (bowls,
+#: finite humps, trapezoid berms, pits and slots side by side, merged) and of low steps (1-5 cm),
+#: which the paper's tiles hold only one kind at a time or not at all (docs/deviations.md).
+WIDE_TILE_KINDS = (*TILE_KINDS, "mixed", "low_steps")
+#: The world maps' terrain families by name (``DatasetConfig.terrain_families``).
+TERRAIN_FAMILIES = {"paper": TILE_KINDS, "wide": WIDE_TILE_KINDS}
 
 
 def _tile_steps(x, y, rng):
@@ -186,6 +192,60 @@ def _tile_rocks(x, y, rng):
     )
 
 
+def _segment_offset(x, y, centre, heading, half_length):
+    """Distance [m] of every point to a segment of ``2 half_length`` through ``centre``."""
+    ux, uy = np.cos(heading), np.sin(heading)
+    dx, dy = x - centre[0], y - centre[1]
+    along = np.clip(dx * ux + dy * uy, -half_length, half_length)
+    return np.hypot(dx - along * ux, dy - along * uy)
+
+
+def _tile_mixed(x, y, rng):
+    """Small features side by side, 25-60 per 2 m tile: paraboloid bowls (radius 0.08-0.3 m,
+    curvature 2 D / R^2 of 0.5-6 /m, at most 7 cm deep), humps round a crest segment (0-0.4 m
+    long, half-width 0.06-0.2 m, curvature 1-6 /m, at most 6 cm high), trapezoid berms (crest
+    0.02-0.15 m wide, 1-8 cm high, flank gradient 0.2-1.0, 0.1-0.4 m long) and pits or slots
+    with vertical walls (0.04-0.14 m wide, up to 0.35 m long, 2-7 cm deep); any heading. Raised
+    features merge by their maximum, bowls and pits carve by their minimum."""
+    raised, carved = np.zeros_like(x), np.zeros_like(x)
+    for _ in range(rng.integers(25, 61)):
+        centre = (rng.uniform(x.min(), x.max()), rng.uniform(y.min(), y.max()))
+        heading = rng.uniform(0.0, np.pi)
+        kind = rng.integers(0, 4)
+        if kind == 0:  # bowl
+            radius = rng.uniform(0.08, 0.3)
+            depth = min(rng.uniform(0.5, 6.0) * radius**2 / 2, 0.07)
+            carved = np.minimum(carved, hollow(x, y, centre, radius, depth))
+        elif kind == 1:  # hump round a crest segment
+            half, length = rng.uniform(0.06, 0.2), rng.uniform(0.0, 0.4)
+            height = min(rng.uniform(1.0, 6.0) * half**2 / 2, 0.06)
+            off = _segment_offset(x, y, centre, heading, length / 2)
+            raised = np.maximum(raised, height * np.clip(1.0 - (off / half) ** 2, 0.0, None))
+        elif kind == 2:  # trapezoid berm
+            crest, height = rng.uniform(0.02, 0.15), rng.uniform(0.01, 0.08)
+            gradient, length = rng.uniform(0.2, 1.0), rng.uniform(0.1, 0.4)
+            off = _segment_offset(x, y, centre, heading, length / 2)
+            berm = np.clip((crest / 2 + height / gradient - off) * gradient, 0.0, height)
+            raised = np.maximum(raised, berm)
+        else:  # pit or slot
+            width = rng.uniform(0.04, 0.14)
+            length = max(width, rng.uniform(0.04, 0.35))
+            off = _segment_offset(x, y, centre, heading, (length - width) / 2)
+            carved = np.minimum(carved, np.where(off < width / 2, -rng.uniform(0.02, 0.07), 0.0))
+    return raised + carved
+
+
+def _tile_low_steps(x, y, rng):
+    """Low terraces along a random axis: step heights 0.01-0.05 m up or down, treads
+    0.2-0.6 m (the paper's "steps with various heights" below the steps tile's 4 cm)."""
+    u = x if rng.random() < 0.5 else y
+    u = u - u.min()
+    edges = np.cumsum(rng.uniform(0.2, 0.6, size=12))
+    heights = np.cumsum(rng.uniform(0.01, 0.05, size=12) * rng.choice([-1, 1], size=12))
+    level = np.searchsorted(edges, u)
+    return np.concatenate([[0.0], heights])[np.clip(level, 0, 12)]
+
+
 def _tile_rough(x, y, rng):
     return roughness(x.shape, rng, rng.uniform(0.005, 0.03), rng.uniform(0.5, 3.0))
 
@@ -207,36 +267,46 @@ _TILES = {
     "rocks": _tile_rocks,
     "rough": _tile_rough,
     "slope": _tile_slope,
+    "mixed": _tile_mixed,
+    "low_steps": _tile_low_steps,
 }
 
 
 def world_map(
-    rng: np.random.Generator, cells: int = 600, resolution: float = 0.02, tile_cells: int = 100
+    rng: np.random.Generator,
+    cells: int = 600,
+    resolution: float = 0.02,
+    tile_cells: int = 100,
+    kinds: tuple[str, ...] = TILE_KINDS,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The procedural world map the training patches are cut from (paper Sec. IV-B).
 
-    Square tiles of ``tile_cells`` (2 m), each of one kind of :data:`TILE_KINDS` (every kind
-    appears), with light sensor-like roughness everywhere; heights clipped to the paper's bounds
-    [``WORLD_MIN_HEIGHT``, ``WORLD_MAX_HEIGHT``] around the ground level 0.
+    Square tiles of ``tile_cells`` (2 m), each of one kind of ``kinds`` (:data:`TILE_KINDS`, or
+    :data:`WIDE_TILE_KINDS`; every kind appears), with light sensor-like roughness everywhere;
+    heights clipped to the paper's bounds [``WORLD_MIN_HEIGHT``, ``WORLD_MAX_HEIGHT``] around the
+    ground level 0.
 
     Returns
     -------
     heights : ndarray, shape (cells, cells), float32
         Heights above the ground [m], axis 0 = x.
     kinds : ndarray, shape (cells // tile_cells, cells // tile_cells), int
-        Index into :data:`TILE_KINDS` of every tile.
+        Index into ``kinds`` of every tile.
     """
+    unknown = sorted(set(kinds) - set(_TILES))
+    if unknown or not kinds:
+        raise ValueError(f"unknown tile kind(s) {unknown}; kinds are {tuple(_TILES)}")
     if cells % tile_cells:
         raise ValueError(f"world cells {cells} must be a multiple of tile_cells {tile_cells}")
     n = cells // tile_cells
-    kinds = rng.permutation(np.resize(np.arange(len(TILE_KINDS)), n * n)).reshape(n, n)
+    index = rng.permutation(np.resize(np.arange(len(kinds)), n * n)).reshape(n, n)
     heights = np.zeros((cells, cells))
     x, y = grid((tile_cells, tile_cells), resolution)
     for a in range(n):
         for b in range(n):
-            tile = _TILES[TILE_KINDS[kinds[a, b]]](x, y, rng)
+            tile = _TILES[kinds[index[a, b]]](x, y, rng)
             heights[
                 a * tile_cells : (a + 1) * tile_cells, b * tile_cells : (b + 1) * tile_cells
             ] = tile
     heights += roughness(heights.shape, rng, 0.001, 1.0)  # 1 mm: a filtered elevation map
-    return np.clip(heights, WORLD_MIN_HEIGHT, WORLD_MAX_HEIGHT).astype(np.float32), kinds
+    return np.clip(heights, WORLD_MIN_HEIGHT, WORLD_MAX_HEIGHT).astype(np.float32), index

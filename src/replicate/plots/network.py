@@ -156,3 +156,54 @@ def plot_planner_choices(
             ax.set_ylabel("")
     fig.legend(loc="outside lower center", ncols=len(planners) + 1)
     return fig
+
+
+def plot_reliability(curves: Mapping[str, object]) -> Figure:
+    """Reliability curves (issue 38): the mean true class against the network's expected class
+    per bin, one line per named :class:`replicate.calibration.ReliabilityCurve`, the diagonal
+    (calibrated) dashed; below, the cells per bin."""
+    fig, (top, bottom) = plt.subplots(
+        2, 1, figsize=(5.5, 6), sharex=True, gridspec_kw={"height_ratios": (3, 1)}
+    )
+    high = 0.0
+    for name, curve in curves.items():
+        top.plot(curve.expected, curve.true, marker=".", label=f"{name} (gap {curve.gap():.2f})")
+        bottom.semilogy(curve.expected, curve.cells, marker=".", label=name)
+        high = max(high, float(np.max(curve.expected)), float(np.max(curve.true)))
+    top.plot([0, high], [0, high], "k--", lw=0.8, label="calibrated")
+    top.set_ylabel("mean true class")
+    top.legend(fontsize=8)
+    bottom.set_xlabel("expected class (the CNN's cost)")
+    bottom.set_ylabel("cells")
+    fig.tight_layout()
+    return fig
+
+
+def plot_contrast(summaries: Mapping[str, Mapping[str, Mapping[str, object]]]) -> Figure:
+    """The CNN against the oracle per foot (issue 38), one group per set of maps (``"test"``,
+    ``"platform"``): left, the median spread ratio within 5 and 10 cm of the nominal and the
+    median slope, with their 95 % intervals (1 = the oracle's contrast); right, the share of the
+    oracle's J_e gain over the baseline the CNN realises, with its interval (1 = all of it)."""
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4))
+    measures = ("spread_ratio_5cm", "spread_ratio_10cm", "slope")
+    groups = [(where, foot) for where, feet in summaries.items() for foot in feet]
+    x = np.arange(len(groups))
+    width = 0.8 / len(measures)
+    for k, measure in enumerate(measures):
+        values = np.array([summaries[w][f][measure] for w, f in groups], dtype=float)
+        err = np.abs(values[:, 1:].T - values[:, 0])
+        left.bar(x + (k - 1) * width, values[:, 0], width, yerr=err, capsize=2, label=measure)
+    share = np.array([summaries[w][f]["realised_share"] for w, f in groups], dtype=float)
+    err = np.abs(share[:, 1:].T - share[:, 0])
+    right.bar(x, share[:, 0], 0.6, yerr=np.nan_to_num(err), capsize=3, color="tab:purple")
+    labels = [f"{foot}\n{where}" for where, foot in groups]
+    for ax in (left, right):
+        ax.set_xticks(x, labels, fontsize=8)
+        ax.axhline(1.0, color="k", lw=0.8, ls="--")
+    right.axhline(2 / 3, color="tab:red", lw=0.8, ls=":", label="two thirds")
+    left.set_ylabel("CNN / oracle")
+    left.legend(fontsize=8)
+    right.set_ylabel("share of the oracle's J_e gain realised")
+    right.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,273 @@
+"""The CNN planning like the oracle (issue 38): the current network, the calibrated cost rule,
+the wider terrain families, and their combination, measured at the ``default`` budget with two
+seeds each, on the whole test split and on the platform's maps as walked.
+
+    python benchmarks/ablation_cnn_planning.py train --variant wide --seed 0 [--out DIR]
+    python benchmarks/ablation_cnn_planning.py score [--out DIR]   (DIR: data/cnn_planning)
+
+``train`` builds what a variant needs and trains it (resumable: ``train(..., resume=True)``):
+
+- ``current``: the ``default`` profile's training on the ``default`` dataset; seed 0 is the
+  committed network (``figures/default/network/best.pt``, notebook 04's), so only seed 1 trains;
+- ``wide``: the same training on a dataset of the same size whose world map holds the wider
+  terrain families (``DatasetConfig.terrain_families = "wide"``, :data:`replicate.terrain.
+  WIDE_TILE_KINDS`), labelled on the ``default`` dataset's scale (its label spec) and classed by
+  its class table (:func:`replicate.rebalance.adopt_classes`), so both predict one set of classes
+  and are scored on one test split.
+
+The calibrated rule (``cost_rule="calibrated"``) trains nothing: a monotone map fit on each
+network's validation split (:mod:`replicate.calibration`). ``score`` writes
+``figures/default/ablation_cnn_planning.{md,json}``. A training run takes PyTorch's default
+threads (both cores here, as notebook 04): run them one after another, never beside other work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+VARIANTS = ("current", "wide")
+SEEDS = (0, 1)
+RULES = ("feasible_expectation", "calibrated")
+FEET = ("ball", "flat", "soft")
+#: The platform's maps: the baseline's walks of seeds 0-1 (replicate.sim.recording).
+PLATFORM_SEEDS = (0, 1)
+FIGURES = Path("figures/default")
+
+
+def dataset(variant: str, out: Path) -> Path:
+    """The dataset a variant trains on (built for ``wide`` on the default's scale)."""
+    from replicate.dataset import DatasetConfig, synthesize
+    from replicate.paths import dataset_dir
+    from replicate.profiles import get_profile
+    from replicate.rebalance import CLASSES_FILE, adopt_classes
+    from replicate.shards import Dataset
+
+    default = dataset_dir("default")
+    if variant == "current":
+        return default
+    profile = get_profile("default")
+    config = DatasetConfig.from_profile(profile, terrain_families="wide")
+    folder = out / "datasets" / "wide"
+    spec = Dataset(default).label_spec
+    synthesize(config, folder, workers=profile.dataset_workers, progress=True, spec=spec)
+    if not (folder / CLASSES_FILE).is_file():
+        adopt_classes(folder, default)
+    return folder
+
+
+def network(variant: str, seed: int, out: Path) -> Path:
+    """The ``best.pt`` of a variant's seed (the committed one for ``current`` seed 0)."""
+    from replicate.paths import default_network
+
+    if variant == "current" and seed == 0:
+        return default_network()
+    return out / variant / f"seed_{seed}" / "best.pt"
+
+
+def train_variant(variant: str, seed: int, out: Path) -> Path:
+    from replicate.train import TrainConfig, train
+
+    target = network(variant, seed, out)
+    if target.is_file():
+        return target
+    data = dataset(variant, out)
+    config = replace(TrainConfig.from_profile("default"), seed=seed, train_minutes=0.0)
+    t0 = time.perf_counter()
+    best = train(data, target.parent, config, resume=True, progress=True)
+    print(f"{variant} seed {seed}: {time.perf_counter() - t0:.0f} s -> {best}")
+    if best != target:
+        shutil.copyfile(best, target)
+    return target
+
+
+def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
+    """Every number of one network under both rules (cached as JSON under ``out/scores``)."""
+    from replicate.calibration import fit_calibration, reliability_curve, validation_pairs
+    from replicate.contrast import compare_on_maps, summarise_comparison
+    from replicate.foot import get_foot
+    from replicate.paths import dataset_dir
+    from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
+    from replicate.rebalance import read_classes
+    from replicate.shards import Dataset
+    from replicate.storage import atomic_write_json
+
+    cached = out / "scores" / f"{variant}_seed_{seed}.json"
+    if cached.is_file():
+        return json.loads(cached.read_text())
+    sys.path.insert(0, str(Path(__file__).parent))
+    from ablation_train import _split_metrics
+
+    path = network(variant, seed, out)
+    own = dataset(variant, out)
+    default = Dataset(dataset_dir("default"))
+    normalisers = default.label_spec.normalisers
+    cnn = CnnPlanner.from_checkpoint(path, backend="eager", threads=None)
+    mapping, curve = fit_calibration(cnn, own)  # on its own dataset's validation split
+    calibrated = CnnPlanner(
+        cnn.model,
+        cnn.table,
+        height_range=cnn.height_range,
+        threads=None,
+        cost_rule="calibrated",
+        calibration=mapping,
+        eager=cnn.eager,
+    )
+    expected, true = validation_pairs(cnn, own)
+    after = reliability_curve(mapping(expected), true)
+    table, _ = read_classes(dataset_dir("default"), default.metadata["config_key"])
+    test, _ = _split_metrics(cnn.model, default, table, "test")
+    result = {
+        "variant": variant,
+        "seed": seed,
+        "network": str(path),
+        "test_rmse": test["rmse"],
+        "test_feasible_rmse": test["feasible_rmse"],
+        "calibration": mapping.as_dict(),
+        "reliability_gap": curve.gap(),
+        "reliability_gap_calibrated": after.gap(),
+        "reliability": {
+            "expected": curve.expected.tolist(),
+            "true": curve.true.tolist(),
+            "cells": curve.cells.tolist(),
+        },
+        "rules": {},
+    }
+    oracle = OraclePlanner.from_checkpoint(path)
+    baseline = BaselinePlanner()
+    for rule, planner in (("feasible_expectation", cnn), ("calibrated", calibrated)):
+        result["rules"][rule] = {}
+        for where, sets in maps.items():
+            result["rules"][rule][where] = {}
+            for foot in FEET:
+                m, n, legs = sets[foot]
+                compared = compare_on_maps(
+                    planner, oracle, baseline, m, n, legs, get_foot(foot), normalisers
+                )
+                result["rules"][rule][where][foot] = summarise_comparison(compared)
+    atomic_write_json(cached, result)
+    return result
+
+
+def evaluation_maps(out: Path) -> dict:
+    """The maps every network is scored on: the whole test split of the ``default`` dataset
+    (the LF leg's nominal) and the platform's maps as the baseline's walks saw them."""
+    from replicate.evaluate import nominal_cell
+    from replicate.foot import PRESETS
+    from replicate.paths import dataset_dir, default_network
+    from replicate.profiles import get_profile
+    from replicate.shards import Dataset
+    from replicate.sim.recording import record_platform_maps
+
+    data = Dataset(dataset_dir("default"))
+    feet = {name: (f.cp, f.cr) for name, f in PRESETS.items()}
+    inputs, _ = data.patches("test", 10**9, feet)
+    inputs = inputs.astype(np.float32)
+    nominal = nominal_cell(inputs.shape[1:], "LF")
+    test = {f: (inputs, [nominal] * len(inputs), ["LF"] * len(inputs)) for f in FEET}
+    recorded = record_platform_maps(get_profile("default"), default_network(), PLATFORM_SEEDS)
+    platform = {}
+    for foot in FEET:
+        part = recorded.select(foot)
+        platform[foot] = (part.maps, [tuple(n) for n in part.nominals], list(part.legs))
+    return {"test": test, "platform": platform}
+
+
+def score_all(out: Path) -> None:
+    """Score every trained network found (:func:`score_network`) and write the table."""
+    maps = evaluation_maps(out)
+    results = [
+        score_network(v, s, out, maps)
+        for v in VARIANTS
+        for s in SEEDS
+        if network(v, s, out).is_file()
+    ]
+    write_table(results)
+
+
+def write_table(results: list[dict]) -> None:
+    from replicate.storage import atomic_write_bytes, atomic_write_json
+
+    rows = []
+    for variant in VARIANTS:
+        runs = [r for r in results if r["variant"] == variant]
+        if not runs:
+            continue
+        for rule in RULES:
+            name = variant if rule == "feasible_expectation" else f"{variant} + calibrated"
+            cells = [name, ", ".join(str(r["seed"]) for r in runs), _mean(runs, "test_rmse")]
+            for where in ("test", "platform"):
+                for foot in FEET:
+                    share = [r["rules"][rule][where][foot]["realised_share"][0] for r in runs]
+                    ratio = [r["rules"][rule][where][foot]["spread_ratio_5cm"][0] for r in runs]
+                    moved = [r["rules"][rule][where][foot]["moved_share_cnn"] for r in runs]
+                    cells.append(
+                        f"{_range(share)} / {_range(ratio)} / {_range([100 * m for m in moved])}"
+                    )
+            rows.append("| " + " | ".join(cells) + " |")
+    header = (
+        "| variant | seeds | test RMSE | "
+        + " | ".join(f"{w} {f}" for w in ("test", "platform") for f in FEET)
+        + " |"
+    )
+    text = "\n".join(
+        [
+            "# The CNN planning like the oracle (issue 38)",
+            "",
+            "Written by `benchmarks/ablation_cnn_planning.py score`. Each network at the `default`",
+            "budget (3,500 steps); seed 0 of `current` is the committed network. Test RMSE on the",
+            "whole test split of the `default` dataset (eq. 13). Per maps and foot, three numbers,",
+            "each the seeds' mean (their range): the share of the oracle's J_e gain over the",
+            "baseline the CNN realises at alpha_d 35 (`contrast.realised_share`), the median over",
+            "maps of the CNN's spread over the oracle's within 5 cm of the nominal",
+            "(`contrast.map_contrast`), and the CNN's choices moved > 3 cm [%]. `test`: every test",
+            "patch (LF nominal); `platform`: the platform's maps as the baseline's walks of seeds",
+            "0-1 saw them (`sim.recording`).",
+            "",
+            header,
+            "| " + " | ".join(["---"] * (3 + 2 * len(FEET))) + " |",
+            *rows,
+            "",
+        ]
+    )
+    atomic_write_bytes(FIGURES / "ablation_cnn_planning.md", text.encode())
+    atomic_write_json(FIGURES / "ablation_cnn_planning.json", {"runs": results})
+
+
+def _range(values: list[float], digits: int = 2) -> str:
+    values = [v for v in values if np.isfinite(v)]
+    if not values:
+        return "n/a"
+    if len(values) == 1:
+        return f"{values[0]:.{digits}f}"
+    return f"{np.mean(values):.{digits}f} ({min(values):.{digits}f}-{max(values):.{digits}f})"
+
+
+def _mean(runs: list[dict], key: str) -> str:
+    return _range([r[key] for r in runs], 3)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("command", choices=("train", "dataset", "score"))
+    parser.add_argument("--variant", choices=VARIANTS, default="current")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("data/cnn_planning"))
+    args = parser.parse_args()
+    if args.command == "dataset":
+        print(dataset(args.variant, args.out))
+    elif args.command == "train":
+        train_variant(args.variant, args.seed, args.out)
+    else:
+        score_all(args.out)
+
+
+if __name__ == "__main__":
+    main()
