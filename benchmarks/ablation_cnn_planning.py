@@ -16,7 +16,9 @@ seeds each, on the whole test split and on the platform's maps as walked.
   and are scored on one test split.
 
 The calibrated rule (``cost_rule="calibrated"``) trains nothing: a monotone map fit on each
-network's validation split (:mod:`replicate.calibration`). ``score`` writes
+network's validation split (:mod:`replicate.calibration`), either target: the isotonic map onto
+the mean true class (``isotonic``) or the stretch that gives the labels' spread within 10 cm of
+the nominal (``contrast``). ``score`` writes
 ``figures/default/ablation_cnn_planning.{md,json}``. A training run takes PyTorch's default
 threads (both cores here, as notebook 04): run them one after another, never beside other work.
 """
@@ -35,7 +37,8 @@ import numpy as np
 
 VARIANTS = ("current", "wide")
 SEEDS = (0, 1)
-RULES = ("feasible_expectation", "calibrated")
+#: The cost rules scored: the default, and "calibrated" with each calibration target's map.
+RULES = ("feasible_expectation", "isotonic", "contrast")
 FEET = ("ball", "flat", "soft")
 #: The platform's maps: the baseline's walks of seeds 0-1 (replicate.sim.recording).
 PLATFORM_SEEDS = (0, 1)
@@ -90,7 +93,13 @@ def train_variant(variant: str, seed: int, out: Path) -> Path:
 
 def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
     """Every number of one network under both rules (cached as JSON under ``out/scores``)."""
-    from replicate.calibration import fit_calibration, reliability_curve, validation_pairs
+    from replicate.calibration import (
+        fit_calibration,
+        fit_contrast_stretch,
+        reliability_curve,
+        validation_pairs,
+    )
+    from replicate.checkpoint import load_checkpoint
     from replicate.contrast import compare_on_maps, summarise_comparison
     from replicate.foot import get_foot
     from replicate.paths import dataset_dir
@@ -111,15 +120,19 @@ def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
     normalisers = default.label_spec.normalisers
     cnn = CnnPlanner.from_checkpoint(path, backend="eager", threads=None)
     mapping, curve = fit_calibration(cnn, own)  # on its own dataset's validation split
-    calibrated = CnnPlanner(
-        cnn.model,
-        cnn.table,
-        height_range=cnn.height_range,
-        threads=None,
-        cost_rule="calibrated",
-        calibration=mapping,
-        eager=cnn.eager,
-    )
+    maps_by_rule = {"isotonic": mapping, "contrast": fit_contrast_stretch(cnn, own)}
+    planners = {"feasible_expectation": cnn} | {
+        rule: CnnPlanner(
+            cnn.model,
+            cnn.table,
+            height_range=cnn.height_range,
+            threads=None,
+            cost_rule="calibrated",
+            calibration=m,
+            eager=cnn.eager,
+        )
+        for rule, m in maps_by_rule.items()
+    }
     expected, true = validation_pairs(cnn, own)
     after = reliability_curve(mapping(expected), true)
     table, _ = read_classes(dataset_dir("default"), default.metadata["config_key"])
@@ -127,10 +140,11 @@ def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
     result = {
         "variant": variant,
         "seed": seed,
-        "network": str(path),
+        "network": _relative(path),
+        "model_sha256": load_checkpoint(path)["model_sha256"],
         "test_rmse": test["rmse"],
         "test_feasible_rmse": test["feasible_rmse"],
-        "calibration": mapping.as_dict(),
+        "calibration": {rule: m.as_dict() for rule, m in maps_by_rule.items()},
         "reliability_gap": curve.gap(),
         "reliability_gap_calibrated": after.gap(),
         "reliability": {
@@ -142,7 +156,7 @@ def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
     }
     oracle = OraclePlanner.from_checkpoint(path)
     baseline = BaselinePlanner()
-    for rule, planner in (("feasible_expectation", cnn), ("calibrated", calibrated)):
+    for rule, planner in planners.items():
         result["rules"][rule] = {}
         for where, sets in maps.items():
             result["rules"][rule][where] = {}
@@ -193,43 +207,55 @@ def score_all(out: Path) -> None:
 
 
 def write_table(results: list[dict]) -> None:
+    """``figures/default/ablation_cnn_planning.md`` (:func:`render_table`) and its JSON."""
     from replicate.storage import atomic_write_bytes, atomic_write_json
 
+    atomic_write_bytes(FIGURES / "ablation_cnn_planning.md", render_table(results).encode())
+    atomic_write_json(FIGURES / "ablation_cnn_planning.json", {"runs": results})
+
+
+def render_table(results: list[dict]) -> str:
+    """The table of every scored network and rule (the seeds' mean and range)."""
     rows = []
     for variant in VARIANTS:
         runs = [r for r in results if r["variant"] == variant]
         if not runs:
             continue
         for rule in RULES:
-            name = variant if rule == "feasible_expectation" else f"{variant} + calibrated"
+            name = {
+                "feasible_expectation": variant,
+                "isotonic": f"{variant} + calibrated (isotonic)",
+                "contrast": f"{variant} + contrast stretch",
+            }[rule]
             cells = [name, ", ".join(str(r["seed"]) for r in runs), _mean(runs, "test_rmse")]
             for where in ("test", "platform"):
                 for foot in FEET:
-                    share = [r["rules"][rule][where][foot]["realised_share"][0] for r in runs]
-                    ratio = [r["rules"][rule][where][foot]["spread_ratio_5cm"][0] for r in runs]
-                    moved = [r["rules"][rule][where][foot]["moved_share_cnn"] for r in runs]
-                    cells.append(
-                        f"{_range(share)} / {_range(ratio)} / {_range([100 * m for m in moved])}"
-                    )
+                    numbers = [r["rules"][rule][where][foot] for r in runs]
+                    share = [n["realised_share"][0] for n in numbers]
+                    matched = [n["realised_share_matched"][0] for n in numbers]
+                    ratio = [n["spread_ratio_5cm"][0] for n in numbers]
+                    moved = [100 * n["moved_share_cnn"] for n in numbers]
+                    cells.append(" / ".join(_range(v) for v in (share, matched, ratio, moved)))
             rows.append("| " + " | ".join(cells) + " |")
     header = (
         "| variant | seeds | test RMSE | "
         + " | ".join(f"{w} {f}" for w in ("test", "platform") for f in FEET)
         + " |"
     )
-    text = "\n".join(
+    return "\n".join(
         [
             "# The CNN planning like the oracle (issue 38)",
             "",
             "Written by `benchmarks/ablation_cnn_planning.py score`. Each network at the `default`",
             "budget (3,500 steps); seed 0 of `current` is the committed network. Test RMSE on the",
-            "whole test split of the `default` dataset (eq. 13). Per maps and foot, three numbers,",
+            "whole test split of the `default` dataset (eq. 13). Per maps and foot, four numbers,",
             "each the seeds' mean (their range): the share of the oracle's J_e gain over the",
-            "baseline the CNN realises at alpha_d 35 (`contrast.realised_share`), the median over",
-            "maps of the CNN's spread over the oracle's within 5 cm of the nominal",
-            "(`contrast.map_contrast`), and the CNN's choices moved > 3 cm [%]. `test`: every test",
-            "patch (LF nominal); `platform`: the platform's maps as the baseline's walks of seeds",
-            "0-1 saw them (`sim.recording`).",
+            "baseline the CNN realises at alpha_d 35 (`contrast.realised_share`), the same with",
+            "the CNN's map stretched to the oracle's spread on each map (a diagnostic of how much",
+            "of the gap is contrast), the median over maps of the CNN's spread over the oracle's",
+            "within 5 cm of the nominal (`contrast.map_contrast`), and the CNN's choices moved",
+            "> 3 cm [%]. `test`: every test patch (LF nominal); `platform`: the platform's maps",
+            "as the baseline's walks of seeds 0-1 saw them (`sim.recording`).",
             "",
             header,
             "| " + " | ".join(["---"] * (3 + 2 * len(FEET))) + " |",
@@ -237,8 +263,17 @@ def write_table(results: list[dict]) -> None:
             "",
         ]
     )
-    atomic_write_bytes(FIGURES / "ablation_cnn_planning.md", text.encode())
-    atomic_write_json(FIGURES / "ablation_cnn_planning.json", {"runs": results})
+
+
+def _relative(path: Path) -> str:
+    """``path`` from the repository's root (never an absolute path in a committed file)."""
+    from replicate.paths import project_root
+
+    path = Path(path).resolve()
+    try:
+        return str(path.relative_to(project_root()))
+    except ValueError:
+        return path.name
 
 
 def _range(values: list[float], digits: int = 2) -> str:

@@ -137,3 +137,41 @@ def test_calibration_is_fit_on_validation_cells_and_carried_everywhere(small_dat
     assert theirs.cell == ours.index and theirs.cost == pytest.approx(ours.cost, abs=1e-5)
     with pytest.raises(ValueError, match="carries none"):
         CnnPlanner(plain.model, plain.table, cost_rule="calibrated")
+
+
+class _HalfContrast:
+    """A stand-in CNN planner whose cost is half the label's fractional class plus one: its
+    spread is half the labels' everywhere, so the fitted stretch must be 2."""
+
+    cost_rule, calibration, patch_cells, resolution, smoothing = (
+        "feasible_expectation",
+        None,
+        40,
+        0.02,
+        5,
+    )
+
+    def __init__(self, dataset_dir):
+        from replicate.labels import level_costs
+
+        data = Dataset(dataset_dir)
+        self.table, _ = read_classes(dataset_dir, data.metadata["config_key"])
+        self.spec, self.level_costs = data.label_spec, level_costs
+
+    def cost_maps(self, maps, feet):
+        out = []
+        for patch, foot in zip(maps, feet, strict=True):
+            levels = self.spec.label(patch, [foot], "LF", self.resolution)[0]
+            out.append(0.5 * self.table.fractional_classes(self.level_costs(levels)) + 1.0)
+        return np.stack(out)
+
+
+def test_the_contrast_stretch_restores_a_halved_spread(small_dataset):
+    from replicate.calibration import fit_contrast_stretch
+
+    mapping = fit_contrast_stretch(_HalfContrast(small_dataset), small_dataset)
+    assert mapping.kind == "contrast" and mapping.cells > 0
+    assert mapping.slope(0.0, 10.0) == pytest.approx(2.0, rel=1e-6)
+    assert MonotoneMap.from_dict(mapping.as_dict()).kind == "contrast"
+    with pytest.raises(ValueError, match="positive factor"):
+        MonotoneMap.stretch(0.0)

@@ -77,6 +77,7 @@ def test_the_oracle_compared_with_itself_realises_all_its_gain(rng):
     )
     assert len(table) == 4
     np.testing.assert_allclose(table["je_cnn"], table["je_oracle"])
+    np.testing.assert_allclose(table["je_cnn_matched"], table["je_oracle"])  # ratio 1
     np.testing.assert_allclose(table["regret"], 0.0)
     np.testing.assert_allclose(table["slope"], 1.0)
     assert np.all(table["moved_cnn_m"] == table["moved_oracle_m"])

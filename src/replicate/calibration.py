@@ -28,6 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from replicate.checkpoint import load_checkpoint, save_checkpoint
+from replicate.contrast import map_contrast
+from replicate.evaluate import nominal_cell
 from replicate.foot import FootShape
 from replicate.labels import level_costs
 from replicate.monotone import MonotoneMap, binned_means
@@ -35,12 +37,19 @@ from replicate.planner import CnnPlanner
 from replicate.shards import Dataset
 
 __all__ = [
+    "CALIBRATION_TARGETS",
     "ReliabilityCurve",
     "calibrate_checkpoint",
     "fit_calibration",
+    "fit_contrast_stretch",
     "reliability_curve",
     "validation_pairs",
 ]
+
+
+#: What :func:`calibrate_checkpoint` fits: the isotonic map onto the mean true class (the
+#: default) or the stretch that gives the labels' spread near the nominal.
+CALIBRATION_TARGETS = ("isotonic", "contrast")
 
 
 @dataclass(frozen=True)
@@ -109,14 +118,69 @@ def fit_calibration(
     return MonotoneMap.fit(expected, true), reliability_curve(expected, true)
 
 
-def calibrate_checkpoint(
-    checkpoint: str | Path, dataset_dir: str | Path, patches: int | None = None
+def fit_contrast_stretch(
+    planner: CnnPlanner,
+    dataset_dir: str | Path,
+    patches: int | None = None,
+    radius: float = 0.10,
+    split: str = "val",
 ) -> MonotoneMap:
-    """Fit the calibration of a ``best.pt`` on its dataset's validation split and write it into
-    the checkpoint (``"calibration"``, atomically; the weights and their SHA-256 unchanged), so
-    that every planner built from it, and its ONNX export, carries the ``"calibrated"`` rule."""
+    """The stretch ``e -> e / s`` with ``s`` the median over ``split``'s rows (every foot of the
+    first ``patches`` patches) of the CNN's spread over the labels' within ``radius`` of the LF
+    nominal (:func:`replicate.contrast.map_contrast`, the labels' fractional class index the
+    oracle's cost): a cost map with the labels' contrast where eq. 1 chooses, so that
+    ``alpha_d`` weighs the distance against the spread it was stated for. A linear map fit on
+    validation only (kind ``"contrast"``); it changes no ranking, only the trade-off with the
+    distance term, as ``alpha_d s`` would."""
+    data = Dataset(dataset_dir)
+    rows = data.rows(split)
+    if patches is not None:
+        rows = rows[: patches * len(data.metadata["feet"]["train"])]
+    if not len(rows):
+        raise ValueError(f"{dataset_dir} has no {split!r} rows to fit a stretch on")
+    nominal = nominal_cell((planner.patch_cells, planner.patch_cells), "LF", planner.resolution)
+    key = f"spread_ratio_{round(radius * 100):d}cm"
+    rule, calibration = planner.cost_rule, planner.calibration
+    planner.cost_rule, planner.calibration = "feasible_expectation", None
+    ratios = []
+    try:
+        for start in range(0, len(rows), 256):
+            x, f, labels = data.gather(rows[start : start + 256])
+            feet = [FootShape(round(float(cp), 6), round(float(cr), 6)) for cp, cr in f]
+            costs = planner.cost_maps(x.astype(np.float32), feet)
+            truth = planner.table.fractional_classes(level_costs(labels))
+            for cost, true in zip(costs, truth, strict=True):
+                measured = map_contrast(
+                    cost, true, nominal, planner.resolution, planner.smoothing, (radius,)
+                )
+                ratios.append(measured[key])
+    finally:
+        planner.cost_rule, planner.calibration = rule, calibration
+    ratios = np.asarray(ratios)
+    ratios = ratios[np.isfinite(ratios) & (ratios > 0)]
+    if not ratios.size:
+        raise ValueError("no validation map has a spread to fit the stretch on")
+    return MonotoneMap.stretch(1.0 / float(np.median(ratios)), cells=int(ratios.size))
+
+
+def calibrate_checkpoint(
+    checkpoint: str | Path,
+    dataset_dir: str | Path,
+    patches: int | None = None,
+    target: str = "isotonic",
+) -> MonotoneMap:
+    """Fit the calibration of a ``best.pt`` on its dataset's validation split (``target``: the
+    isotonic map onto the mean true class, :func:`fit_calibration`, or the contrast stretch,
+    :func:`fit_contrast_stretch`) and write it into the checkpoint (``"calibration"``,
+    atomically; the weights and their SHA-256 unchanged), so that every planner built from it,
+    and its ONNX export, carries the ``"calibrated"`` rule."""
+    if target not in CALIBRATION_TARGETS:
+        raise ValueError(f"unknown calibration target {target!r}; targets: {CALIBRATION_TARGETS}")
     planner = CnnPlanner.from_checkpoint(checkpoint, backend="eager")
-    mapping, _ = fit_calibration(planner, dataset_dir, patches)
+    if target == "isotonic":
+        mapping, _ = fit_calibration(planner, dataset_dir, patches)
+    else:
+        mapping = fit_contrast_stretch(planner, dataset_dir, patches)
     payload = load_checkpoint(checkpoint)
     payload["calibration"] = mapping.as_dict()
     save_checkpoint(Path(checkpoint), payload)

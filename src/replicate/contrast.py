@@ -28,6 +28,7 @@ from replicate.cost import (
     SMOOTHING,
     CostNormalisers,
     NoFeasibleFoothold,
+    argmin_cell,
     foothold_total,
     terrain_cost,
 )
@@ -191,8 +192,10 @@ def compare_on_maps(
     footprint touches a missing cell, where the choice is the fallback of a map without a
     feasible cell, or where the exact oracle deems the chosen cell infeasible), each choice's
     distance from the nominal [m] (``moved_<planner>_m``), the CNN's regret on the oracle's
-    eq. 1 total (``regret``, classes), and :func:`map_contrast` of the CNN's cost map against
-    the oracle's."""
+    eq. 1 total (``regret``, classes), :func:`map_contrast` of the CNN's cost map against
+    the oracle's, and ``je_cnn_matched``: ``J_e`` at the cell the CNN would choose were its cost
+    map stretched to the oracle's spread within 10 cm on that map (a diagnostic of how much of
+    the gap is contrast; it uses the oracle's number, so it is no planner)."""
     maps = np.asarray(maps, dtype=np.float32)
     nominals = [tuple(int(v) for v in n) for n in nominals]
     if not len(maps) == len(nominals) == len(legs):
@@ -225,6 +228,16 @@ def compare_on_maps(
         row |= map_contrast(
             cnn_choices[k].cost_map, choices["oracle"].cost_map, nominal, resolution, cnn.smoothing
         )
+        # A diagnostic, not a planner: the CNN's cost map stretched to the oracle's spread
+        # within 10 cm on this map (the oracle's own number), the distance term unchanged.
+        ratio, cell = row["spread_ratio_10cm"], None
+        if np.isfinite(ratio) and ratio > 0:
+            stretched = cnn_choices[k].cost_map / ratio
+            cell = argmin_cell(
+                foothold_total(stretched, nominal, cnn.alpha_d, resolution, cnn.smoothing)
+            )
+        valid = cell is not None and bool(feasible[cell])
+        row["je_cnn_matched"] = float(j_e[cell]) if valid else np.inf
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -232,7 +245,8 @@ def compare_on_maps(
 def summarise_comparison(table: pd.DataFrame) -> dict[str, object]:
     """One set of maps' numbers from :func:`compare_on_maps`: the mean ``J_e`` at each
     planner's choice (over its valid choices), the share of the oracle's gain the CNN realises
-    (:func:`realised_share`, ``[share, low, high]``), the CNN's mean regret over its choices
+    (:func:`realised_share`, ``[share, low, high]``; ``realised_share_matched``: the same of
+    the contrast-matched diagnostic), the CNN's mean regret over its choices
     the oracle deems feasible and the share it does not, the shares of choices moved more than
     :data:`MOVED`, and the median spread ratios and slope with their 95 % bootstrap intervals."""
 
@@ -247,6 +261,9 @@ def summarise_comparison(table: pd.DataFrame) -> dict[str, object]:
     out |= {f"je_{p}": mean(f"je_{p}") for p in ("cnn", "oracle", "baseline")}
     out["realised_share"] = list(
         realised_share(table["je_cnn"], table["je_oracle"], table["je_baseline"])
+    )
+    out["realised_share_matched"] = list(
+        realised_share(table["je_cnn_matched"], table["je_oracle"], table["je_baseline"])
     )
     out["regret_mean"] = float(regret[finite].mean()) if finite.any() else float("nan")
     out["regret_infeasible_share"] = float((~finite).mean()) if len(regret) else float("nan")

@@ -14,7 +14,10 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BIN_WIDTH", "MonotoneMap", "binned_means", "isotonic_fit"]
+__all__ = ["BIN_WIDTH", "MAP_KINDS", "MonotoneMap", "binned_means", "isotonic_fit"]
+
+#: What a map can be fit to (:attr:`MonotoneMap.kind`).
+MAP_KINDS = ("isotonic", "contrast")
 
 #: [classes] the bins the isotonic fit pools (fine enough that the map's knots do not coarsen
 #: the cost: 0.05 of a class is under a cm of eq. 2's distance at alpha_d = 35 / m).
@@ -63,6 +66,9 @@ class MonotoneMap:
     x: np.ndarray  # (K,) increasing [classes]
     y: np.ndarray  # (K,) non-decreasing [classes]
     cells: int = 0  # cells it was fit on
+    # what it was fit to: "isotonic" (the mean true class, MonotoneMap.fit) or "contrast" (a
+    # stretch giving the labels' spread near the nominal, replicate.calibration)
+    kind: str = "isotonic"
 
     def __post_init__(self) -> None:
         x, y = np.asarray(self.x, np.float64), np.asarray(self.y, np.float64)
@@ -72,6 +78,8 @@ class MonotoneMap:
             raise ValueError("a MonotoneMap's knots must be finite")
         if np.any(np.diff(x) <= 0) or np.any(np.diff(y) < 0):
             raise ValueError("a MonotoneMap's x must increase and its y must not decrease")
+        if self.kind not in MAP_KINDS:
+            raise ValueError(f"unknown MonotoneMap kind {self.kind!r}; kinds are {MAP_KINDS}")
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "y", y)
 
@@ -98,12 +106,24 @@ class MonotoneMap:
         network's cost (more contrast), below 1 where it compresses it."""
         return float((self(np.array(hi)) - self(np.array(lo))) / (hi - lo))
 
+    @classmethod
+    def stretch(cls, factor: float, top: float = 16.0, cells: int = 0) -> MonotoneMap:
+        """The linear map ``e -> factor e`` over ``[0, top]`` (kind ``"contrast"``)."""
+        if not (np.isfinite(factor) and factor > 0):
+            raise ValueError(f"a stretch needs a finite positive factor, got {factor!r}")
+        return cls(np.array([0.0, top]), np.array([0.0, factor * top]), cells, "contrast")
+
     def as_dict(self) -> dict[str, Any]:
-        return {"x": self.x.tolist(), "y": self.y.tolist(), "cells": self.cells}
+        return {"x": self.x.tolist(), "y": self.y.tolist(), "cells": self.cells, "kind": self.kind}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MonotoneMap:
         try:
-            return cls(np.asarray(data["x"]), np.asarray(data["y"]), int(data.get("cells", 0)))
+            return cls(
+                np.asarray(data["x"]),
+                np.asarray(data["y"]),
+                int(data.get("cells", 0)),
+                str(data.get("kind", "isotonic")),
+            )
         except (KeyError, TypeError) as err:
             raise ValueError(f"not a MonotoneMap's dict ({err}): {str(data)[:80]}") from None

@@ -436,9 +436,10 @@ ROWS: tuple[Row, ...] = (
     ),
     Row(
         "The CNN against the oracle (issue 38): share of the oracle's J_e gain over the "
-        "baseline that the CNN's choices realise at alpha_d 35, per foot",
+        "baseline that the CNN's choices realise at alpha_d 35, per foot; the same with the "
+        "CNN's map stretched to the oracle's spread on each map (a diagnostic)",
         ("05_rmse_heatmap.contrast.feasible_expectation",),
-        _contrast("realised_share"),
+        _contrast("realised_share", "realised_share_matched"),
         "not in the paper",
         "1 = all of the oracle's gain; test patches and the platform's maps as walked; 95 % "
         "bootstrap interval over maps",
