@@ -533,3 +533,44 @@ def test_write_results_md_refreshes_only_the_readme_block_and_only_for_default(t
     text = readme.read_text()
     assert readme_block(text) == render_readme_summary(results)
     assert readme_block(text, (README_STUDY_BEGIN, README_STUDY_END)) == render_readme_study(study)
+
+
+def test_every_module_names_its_public_api():
+    """Every module of the package but entry points declares ``__all__`` (issue 39), and every
+    name it lists exists: what a user may import is said, not guessed."""
+    import ast
+
+    missing = []
+    for path in sorted((ROOT / "src" / "replicate").rglob("*.py")):
+        if path.name in ("__init__.py", "__main__.py"):
+            continue
+        tree = ast.parse(path.read_text())
+        declared = [
+            node
+            for node in tree.body
+            if isinstance(node, ast.Assign)
+            and any(getattr(t, "id", None) == "__all__" for t in node.targets)
+        ]
+        if not declared:
+            missing.append(str(path.relative_to(ROOT)))
+            continue
+        defined = (
+            {n.name for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
+            | {
+                t.id
+                for n in tree.body
+                if isinstance(n, ast.Assign | ast.AnnAssign)
+                for t in (n.targets if isinstance(n, ast.Assign) else [n.target])
+                if isinstance(t, ast.Name)
+            }
+            | {
+                (a.asname or a.name).split(".")[0]
+                for n in tree.body
+                if isinstance(n, ast.Import | ast.ImportFrom)
+                for a in n.names
+            }
+        )
+        names = ast.literal_eval(declared[0].value)
+        unknown = sorted(set(names) - defined)
+        assert not unknown, f"{path.relative_to(ROOT)}: __all__ lists undefined {unknown}"
+    assert not missing, f"modules without __all__: {missing}"

@@ -22,6 +22,18 @@ import torch
 from replicate.model import FootholdNet
 from replicate.storage import atomic_write_bytes
 
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "TRAINING_STATE",
+    "CheckpointError",
+    "load_checkpoint",
+    "model_from_checkpoint",
+    "model_sha256",
+    "save_checkpoint",
+    "save_network",
+    "state_digest",
+]
+
 CHECKPOINT_FORMAT = "replicate.FootholdNet/3"  # 3: label_spec (eq. 9's spec, as the dataset's)
 
 

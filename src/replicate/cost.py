@@ -35,6 +35,27 @@ from scipy.ndimage import uniform_filter
 from replicate.foot import FootShape
 from replicate.maps import check_elevation, check_heights, check_resolution, edge_pad
 
+__all__ = [
+    "ALPHA_D",
+    "COEFFICIENT_NAMES",
+    "SMOOTHING",
+    "CostNormalisers",
+    "CostWeights",
+    "NoFeasibleFoothold",
+    "TerrainFit",
+    "argmin_cell",
+    "check_alpha_d",
+    "check_nominal",
+    "cost_from_fit",
+    "distance_cost",
+    "fit_operator",
+    "fit_terrain",
+    "foothold_total",
+    "select_foothold",
+    "smooth_cost",
+    "terrain_cost",
+]
+
 #: eq. 2's weight, the paper's alpha_d = 35, read as [classes per metre]: the network outputs
 #: class indices, so a foothold one metre away costs 35 classes, added to the (fractional) class
 #: index of the cost map (docs/deviations.md row 24).

@@ -29,6 +29,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
+__all__ = [
+    "AVX512_CORES",
+    "CODE_PATHS",
+    "code_path_env",
+    "cpu_model",
+    "dispatch",
+    "main",
+]
+
 #: NumPy's dispatch targets above AVX2, comma-separated (NumPy 2.4 names; a name the CPU lacks
 #: is ignored, so one setting serves both CPUs).
 _AVX512 = "X86_V4,AVX512_ICL,AVX512_SPR"

@@ -65,6 +65,21 @@ from replicate.shards import (
 from replicate.storage import atomic_write_json, package_versions, read_json
 from replicate.terrain import TERRAIN_FAMILIES, world_map
 
+__all__ = [
+    "DATASET_VERSION",
+    "DatasetConfig",
+    "build_shard",
+    "calibrate",
+    "infeasible_causes",
+    "main",
+    "make_world",
+    "measure_throughput",
+    "sample_patches",
+    "split_of_patches",
+    "synthesize",
+    "write_metadata",
+]
+
 DATASET_VERSION = 2  # bump when the synthesis changes (2: self-collision, hip heights)
 
 

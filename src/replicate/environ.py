@@ -9,6 +9,16 @@ import threading
 import time
 from collections.abc import Iterator
 
+__all__ = [
+    "ONE_THREAD",
+    "PARENT_POLL",
+    "exit_with_parent",
+    "one_thread",
+    "quiet_stdout",
+    "set_one_thread",
+    "temporary_environ",
+]
+
 
 @contextlib.contextmanager
 def temporary_environ(**variables: str) -> Iterator[None]:

@@ -42,6 +42,27 @@ from replicate.model import FootholdNet
 from replicate.rebalance import ClassTable
 from replicate.shards import ShardArrays
 
+__all__ = [
+    "CHEAP_CLASSES",
+    "ClassMetrics",
+    "FootResult",
+    "Regret",
+    "confusion_matrix",
+    "evaluate_by_foot",
+    "foothold_regret",
+    "latency_table",
+    "metrics_from_confusion",
+    "near_border_share",
+    "nominal_cell",
+    "offline_comparison",
+    "planner_latency",
+    "predict",
+    "predict_grouped",
+    "reweight_infeasible",
+    "rmse_per_map",
+    "sweep_rmse",
+]
+
 
 @dataclass(frozen=True)
 class ClassMetrics:

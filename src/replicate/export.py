@@ -59,6 +59,22 @@ from replicate.planner import CnnPlanner
 from replicate.rebalance import ClassTable
 from replicate.storage import atomic_write
 
+__all__ = [
+    "BACKENDS",
+    "METADATA_KEYS",
+    "ONNX_FORMAT",
+    "ONNX_OPSET",
+    "OUTPUT_TOLERANCE",
+    "OnnxPlanner",
+    "check_backend",
+    "export_onnx",
+    "is_current",
+    "onnx_available",
+    "onnx_planner",
+    "probability_gap",
+    "read_metadata",
+]
+
 #: The opset the graph is exported with (ONNX Runtime 1.x runs it).
 ONNX_OPSET = 17
 #: The file's format tag (``metadata["format"]``).

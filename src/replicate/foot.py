@@ -28,6 +28,20 @@ import numpy as np
 
 from replicate.maps import check_resolution
 
+__all__ = [
+    "BALL",
+    "FLAT",
+    "GRID_STEP",
+    "PRESETS",
+    "SOFT",
+    "TRAINED_LIMIT",
+    "FootShape",
+    "design_grid",
+    "get_foot",
+    "training_feet",
+    "unseen_feet",
+]
+
 #: Half-width of the foot design space the network is trained on, for C_p and C_r [1/m].
 TRAINED_LIMIT = 2.4
 #: Grid step of the 5 x 5 design grid over [-TRAINED_LIMIT, TRAINED_LIMIT]^2 [1/m].

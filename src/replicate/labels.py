@@ -25,6 +25,18 @@ from replicate.cost import CostNormalisers, CostWeights, cost_from_fit, fit_terr
 from replicate.foot import FLAT, FootShape
 from replicate.kinematics.cost import MARGIN_SCALE
 
+__all__ = [
+    "FEASIBLE_LEVELS",
+    "INFEASIBLE",
+    "LEVELS",
+    "MAX_LEVEL",
+    "LabelSpec",
+    "infeasible_share",
+    "level_costs",
+    "quantise",
+    "scale",
+]
+
 FEASIBLE_LEVELS = 255  # levels 0..254 are feasible
 MAX_LEVEL = FEASIBLE_LEVELS - 1  # the level of J_hi (and of every cost above it)
 INFEASIBLE = 255  # the label of an infeasible cell

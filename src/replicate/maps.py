@@ -18,6 +18,26 @@ import math
 
 import numpy as np
 
+__all__ = [
+    "GROUND_BELOW_HIP",
+    "MAX_HEIGHT",
+    "MIRROR",
+    "WORLD_FRAME_HINT",
+    "cell_position",
+    "check_elevation",
+    "check_heights",
+    "check_resolution",
+    "edge_pad",
+    "from_grid_map",
+    "grid",
+    "infeasible_reason",
+    "map_extent",
+    "mirror_index",
+    "mirror_map",
+    "position_cell",
+    "position_cells",
+]
+
 #: Sign flips that map a leg onto LF: the (x, y) mirror of positions about the hip.
 MIRROR = {"LF": (1, 1), "RF": (1, -1), "LH": (-1, 1), "RH": (-1, -1)}
 

@@ -28,6 +28,20 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+__all__ = [
+    "BN_EPS",
+    "BN_MOMENTUM",
+    "DownSample",
+    "FootholdNet",
+    "MeanFieldHead",
+    "ModelConfig",
+    "NonBottleneck1D",
+    "ShapeEncoder",
+    "UpSample",
+    "count_parameters",
+    "optimise_for_inference",
+]
+
 BN_MOMENTUM = 0.3  # PyTorch sense: Keras momentum 0.7
 BN_EPS = 1e-3  # Keras default
 

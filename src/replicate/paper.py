@@ -9,6 +9,21 @@ confusion matrix (``reference/``).
 
 from __future__ import annotations
 
+__all__ = [
+    "DATASET",
+    "FIG6_MAX_COST_SAMPLES",
+    "LATENCY_MS",
+    "PARAMETERS",
+    "PLATFORM",
+    "REFERENCE_SPEED_MPS",
+    "RELEASED_MODEL",
+    "RESULTS",
+    "RMSE_BOUND",
+    "STUCK",
+    "TABLE_I",
+    "TRAINING",
+]
+
 #: Sec. VI, Figs. 11-15 (text): max |pitch|, |roll| [deg] on the platform and the mean speed
 #: [m/s]; one run each at a 0.4 m/s reference; with soft feet the baseline got stuck.
 PLATFORM = {

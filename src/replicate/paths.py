@@ -10,6 +10,24 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+__all__ = [
+    "REFERENCE_DIR",
+    "cache_dir",
+    "checkout",
+    "data_dir",
+    "dataset_dir",
+    "default_network",
+    "figures_dir",
+    "model_dir",
+    "network_dir",
+    "notebooks_dir",
+    "project_root",
+    "published_dir",
+    "reference_dir",
+    "reference_file",
+    "runs_dir",
+]
+
 
 def checkout() -> Path | None:
     """The checkout this package was installed from (``pip install -e .``), or None."""

@@ -58,6 +58,34 @@ from replicate.publish import publish_notebook
 from replicate.results import RESULTS_MD, ROWS, ours, provenance_problems, write_results_md
 from replicate.storage import atomic_write_json, read_json
 
+__all__ = [
+    "KEYS_FILE",
+    "PACKAGE_DIR",
+    "PIPELINE_OUTPUTS",
+    "RESULTS_FILE",
+    "SHOWN_DPI_MAX",
+    "KernelStderr",
+    "Notebook",
+    "NotebookFailed",
+    "RunnerKernelManager",
+    "code_hash",
+    "discover_notebooks",
+    "execute_notebook",
+    "git_commit",
+    "kernel_options",
+    "main",
+    "merge_results",
+    "notebook_key",
+    "notebook_parameters",
+    "package_digest",
+    "project_paths",
+    "record_provenance",
+    "run_pipeline",
+    "say",
+    "select_notebooks",
+    "summary_lines",
+]
+
 RESULTS_FILE = "results.json"
 KEYS_FILE = "pipeline_keys.json"  # per profile, in data/<profile>/
 PACKAGE_DIR = Path(__file__).resolve().parent  # the replicate package, part of every key

@@ -15,6 +15,18 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+__all__ = [
+    "DEFAULT",
+    "PAPER",
+    "PROFILES",
+    "SMOKE",
+    "STUDY",
+    "Profile",
+    "as_dict",
+    "get_profile",
+    "profile_fields",
+]
+
 
 @dataclass(frozen=True)
 class Profile:

@@ -23,6 +23,16 @@ from typing import Any, TextIO
 
 from tqdm.std import tqdm as std_tqdm
 
+__all__ = [
+    "DEFAULT_INTERVAL",
+    "PREFIX",
+    "LineWriter",
+    "PlainBar",
+    "interval",
+    "mode",
+    "progress_bar",
+]
+
 #: Every plain progress line starts with this (the pipeline forwards such lines to its output).
 PREFIX = "[progress] "
 #: Seconds between two plain lines of one bar, unless ``REPLICATE_PROGRESS_INTERVAL`` says.

@@ -33,6 +33,13 @@ from typing import Any
 from replicate.progress import PREFIX
 from replicate.storage import atomic_write_bytes
 
+__all__ = [
+    "BANNERS",
+    "KERNEL_LOG",
+    "clean_notebook",
+    "publish_notebook",
+]
+
 #: Lines that libraries print on import, not results.
 BANNERS = (re.compile(r"^pybullet build time: "),)
 #: A Jupyter application's log line (the kernel's own warnings, not the notebook's).

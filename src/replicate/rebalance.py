@@ -25,6 +25,20 @@ import numpy as np
 from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LEVELS, MAX_LEVEL, infeasible_share
 from replicate.storage import atomic_write_json
 
+__all__ = [
+    "CLASSES_FILE",
+    "DEFAULT_CLASS_LOWER",
+    "ClassTable",
+    "Rebalancing",
+    "adopt_classes",
+    "class_weights",
+    "default_class_table",
+    "merge_levels",
+    "read_classes",
+    "rebalance_dataset",
+    "sei",
+]
+
 CLASSES_FILE = "classes.json"  # the class table and weights, beside the dataset's metadata
 
 

@@ -25,6 +25,37 @@ from replicate.paper import RESULTS as PAPER
 from replicate.paths import figures_dir, project_root
 from replicate.storage import atomic_write_bytes, read_json
 
+__all__ = [
+    "EPOCH_KEYS",
+    "PRIMARY_ALPHA_D",
+    "README",
+    "README_BEGIN",
+    "README_BLOCKS",
+    "README_END",
+    "README_PROFILE",
+    "README_STUDY_BEGIN",
+    "README_STUDY_END",
+    "README_STUDY_PROFILE",
+    "RESULTS_MD",
+    "ROWS",
+    "SHARED_PROVENANCE",
+    "STEP_REPORT",
+    "STUDY_TRENDS",
+    "Row",
+    "lookup",
+    "ours",
+    "provenance_problems",
+    "readme_block",
+    "refresh_readme",
+    "render_readme_study",
+    "render_readme_summary",
+    "render_results",
+    "report_keys",
+    "sections",
+    "step_report",
+    "write_results_md",
+]
+
 RESULTS_MD = "results.md"
 
 

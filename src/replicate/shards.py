@@ -21,6 +21,20 @@ import numpy as np
 from replicate.labels import LEVELS, LabelSpec, infeasible_share
 from replicate.storage import read_json
 
+__all__ = [
+    "ARRAYS",
+    "DTYPES",
+    "SPLITS",
+    "CorruptShard",
+    "Dataset",
+    "ShardArrays",
+    "digest_on_disk",
+    "rebuild_command",
+    "recorded_digest",
+    "verify_shard",
+    "write_shard",
+]
+
 ARRAYS = ("inputs", "feet", "labels", "patch_id", "split")
 DTYPES = {"inputs": "float16", "feet": "float32", "labels": "uint8", "patch_id": "int32"}
 SPLITS = ("train", "val", "test", "unseen")

@@ -17,6 +17,17 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+__all__ = [
+    "RECORDED_PACKAGES",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "package_versions",
+    "read_json",
+    "run_metadata",
+    "to_jsonable",
+]
+
 #: Distributions whose versions every metadata block records.
 RECORDED_PACKAGES = (
     "replicate",

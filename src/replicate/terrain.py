@@ -21,6 +21,21 @@ from scipy.ndimage import gaussian_filter
 
 from replicate.maps import grid
 
+__all__ = [
+    "TERRAIN_FAMILIES",
+    "TILE_KINDS",
+    "WIDE_TILE_KINDS",
+    "WORLD_MAX_HEIGHT",
+    "WORLD_MIN_HEIGHT",
+    "bump",
+    "example_patch",
+    "hollow",
+    "ridge",
+    "roughness",
+    "slope",
+    "world_map",
+]
+
 
 def hollow(
     x: np.ndarray, y: np.ndarray, centre: tuple[float, float], radius: float, depth: float

@@ -72,6 +72,27 @@ from replicate.rebalance import ClassTable, read_classes
 from replicate.shards import Dataset
 from replicate.storage import atomic_write, package_versions
 
+__all__ = [
+    "CLASS_WEIGHTINGS",
+    "HISTORY_FIELDS",
+    "PatchBatches",
+    "TrainConfig",
+    "checkpoint_payload",
+    "class_weights_for",
+    "default_device",
+    "evaluate_loss",
+    "learning_rate_factor",
+    "main",
+    "native_bf16",
+    "random_batches",
+    "recalibrate_batchnorm",
+    "stop_reason",
+    "train",
+    "train_step",
+    "uses_bf16",
+    "weighted_loss",
+]
+
 HISTORY_FIELDS = (
     "step",
     "epoch",

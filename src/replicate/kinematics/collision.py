@@ -34,6 +34,20 @@ from replicate.kinematics.model import (
 )
 from replicate.maps import edge_pad
 
+__all__ = [
+    "FOOT_CLEARANCE",
+    "POINT_SPACING",
+    "TABLE_STEP",
+    "LegCollisionPoints",
+    "Obstacles",
+    "leg_collision_points",
+    "leg_terrain_collision",
+    "max_filters",
+    "primitive_distance",
+    "self_collision",
+    "self_collision_obstacles",
+]
+
 #: Largest spacing of collision points along a link [m].
 POINT_SPACING = 0.02
 #: Extra clearance between a shank point and the foot sphere before the point counts [m].

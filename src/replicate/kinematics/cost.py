@@ -31,6 +31,13 @@ from replicate.kinematics.model import check_leg, leg_kinematics
 from replicate.kinematics.workspace import workspace_grid
 from replicate.maps import check_elevation, check_resolution, grid
 
+__all__ = [
+    "MARGIN_SCALE",
+    "KinematicTerms",
+    "kinematic_cost",
+    "kinematic_terms",
+]
+
 MARGIN_SCALE = 0.02  # [m] length over which the kinematic cost decays
 
 

@@ -36,6 +36,25 @@ import numpy as np
 
 from replicate.maps import MIRROR  # the mirror is map geometry; re-exported here
 
+__all__ = [
+    "FRONT_HFE_LIMITS",
+    "FRONT_KFE_LIMITS",
+    "JOINTS",
+    "JOINT_MIRROR",
+    "LEGS",
+    "URDF_SUFFIX",
+    "LegKinematics",
+    "anymal_c_srdf",
+    "anymal_c_urdf",
+    "check_leg",
+    "check_points",
+    "collision_model",
+    "inverse_legs",
+    "leg_kinematics",
+    "robot_model",
+    "standing_pose",
+]
+
 LEGS = ("LF", "RF", "LH", "RH")
 JOINTS = ("HAA", "HFE", "KFE")
 URDF_SUFFIX = "anymal_c_simple_description/urdf/anymal.urdf"

@@ -37,6 +37,17 @@ from replicate.kinematics.model import LegKinematics, anymal_c_urdf, check_point
 from replicate.paths import cache_dir
 from replicate.storage import atomic_write_bytes
 
+__all__ = [
+    "PADDING",
+    "VOXEL",
+    "WORKSPACE_VERSION",
+    "WorkspaceGrid",
+    "build_workspace",
+    "margin_slice",
+    "workspace_grid",
+    "workspace_margin",
+]
+
 #: Bump when the construction changes, so stale caches are never reused.
 WORKSPACE_VERSION = 1
 VOXEL = 0.01  # [m] voxel size of the reachable-set grid

@@ -17,6 +17,13 @@ from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LEVELS, MAX_LEVEL, inf
 from replicate.plots import LEVEL_CMAP, top_down
 from replicate.terrain import TILE_KINDS
 
+__all__ = [
+    "plot_fig6",
+    "plot_foot_level_distributions",
+    "plot_sample_labels",
+    "plot_world_map",
+]
+
 
 def plot_world_map(heights: np.ndarray, kinds: np.ndarray, resolution: float = 0.02) -> Figure:
     """The world map, heights above the ground, with each tile's kind written on it."""

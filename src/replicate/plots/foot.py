@@ -19,6 +19,15 @@ from replicate.foot import FootShape
 from replicate.maps import cell_position
 from replicate.plots import FOOT_COLOURS, top_down
 
+__all__ = [
+    "INFEASIBLE_COLOURS",
+    "plot_cost_maps",
+    "plot_design_space",
+    "plot_kinematic_maps",
+    "plot_soles",
+    "plot_workspace_slices",
+]
+
 #: Colours of the reasons a foothold is kinematically infeasible.
 INFEASIBLE_COLOURS = {
     "outside_workspace": "0.55",

@@ -15,6 +15,15 @@ from matplotlib.figure import Figure
 from replicate.maps import cell_position
 from replicate.plots import PLANNER_COLOURS, PLANNER_LABELS, top_down
 
+__all__ = [
+    "plot_contrast",
+    "plot_planner_choices",
+    "plot_regret",
+    "plot_reliability",
+    "plot_rmse_heatmap",
+    "plot_training_curves",
+]
+
 
 def plot_training_curves(history: pd.DataFrame) -> Figure:
     """Fig. 7: validation accuracy over epochs (and eq. 13's validation RMSE, which selects

@@ -25,6 +25,17 @@ from replicate.sim.world import (
     measured_section,
 )
 
+__all__ = [
+    "plot_alpha_d_tradeoff",
+    "plot_condition_bars",
+    "plot_footholds",
+    "plot_platform",
+    "plot_roll_pitch",
+    "plot_snapshots",
+    "plot_speed_slips",
+    "plot_tilt_against_cost",
+]
+
 
 def _field_image(
     ax: Axes,

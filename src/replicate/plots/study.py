@@ -11,6 +11,10 @@ from matplotlib.figure import Figure
 from replicate.plots import PLANNER_COLOURS, PLANNER_LABELS
 from replicate.study.analysis import MEASURES
 
+__all__ = [
+    "plot_alpha_d_study",
+]
+
 
 def plot_alpha_d_study(summary: pd.DataFrame) -> Figure:
     """Rows: :data:`~replicate.study.analysis.MEASURES` and the share of runs that crossed;

@@ -25,6 +25,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+__all__ = [
+    "CAUSES",
+    "SLIP_LIMIT",
+    "SUPPORT_LIMIT",
+    "WINDOW_STEPS",
+    "Event",
+    "stop_cause",
+    "stop_detail",
+    "triangle_margin",
+]
+
 #: The causes a fall or a stall is put down to, in the order that breaks ties.
 CAUSES = ("reach", "support", "slip", "collision", "other")
 #: [m] a loaded foot sliding farther than this from where it was loaded is a ``slip`` event.

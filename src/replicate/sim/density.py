@@ -35,6 +35,19 @@ from replicate.maps import grid, mirror_map, position_cell
 from replicate.rebalance import ClassTable, default_class_table
 from replicate.sim.world import Heightfield, measured_section
 
+__all__ = [
+    "FEET",
+    "ChoiceDensity",
+    "CostDensity",
+    "crawl_nominals",
+    "feature_response",
+    "hip_patch",
+    "nominal_choice_density",
+    "nominal_cost_density",
+    "oracle_levels",
+    "standing_hip_height",
+]
+
 if TYPE_CHECKING:
     from replicate.planner import OraclePlanner
     from replicate.sim.world import PlatformDesign

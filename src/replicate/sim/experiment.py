@@ -31,6 +31,27 @@ from replicate.sim.walk import PLANNERS, SIMULATION_VERSION, WalkConfig, run_wal
 from replicate.sim.world import PLATFORM_VERSION
 from replicate.storage import atomic_write_bytes, atomic_write_json, read_json, run_metadata
 
+__all__ = [
+    "LOG_PERIOD",
+    "RUN_SUFFIXES",
+    "Condition",
+    "RunFiles",
+    "conditions",
+    "experiment_metadata",
+    "load_run",
+    "run_key",
+    "run_platform",
+    "slowest_first",
+    "stored_summary",
+    "summarise_sweep",
+    "sweep_conditions",
+    "sweep_values",
+    "terrain_seed",
+    "walk_config",
+    "walk_files",
+    "write_run",
+]
+
 #: The log's rows kept in the stored CSV [s] (the figures need no more).
 LOG_PERIOD = 0.02
 

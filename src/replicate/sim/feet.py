@@ -43,6 +43,26 @@ from replicate.kinematics.model import LEGS
 from replicate.paths import cache_dir
 from replicate.storage import atomic_write_bytes
 
+__all__ = [
+    "ANKLE_HEIGHT",
+    "CONTACT_OFFSET",
+    "FEET",
+    "MASSES",
+    "SOFT_HALVES",
+    "SOFT_SEGMENT",
+    "SPHERE_PITCH",
+    "SPHERE_RADIUS",
+    "SPRINGS",
+    "Spring",
+    "foot_urdf",
+    "foot_urdf_digest",
+    "passive_joint_spring",
+    "soft_precurve",
+    "sole_spheres",
+    "spring_stability",
+    "tip_sphere",
+]
+
 FEET = tuple(PRESETS)  # ("ball", "flat", "soft"): the foot registry's presets
 
 #: Sole footprint [m]: the foot model's (:class:`replicate.foot.FootShape`, the same for every

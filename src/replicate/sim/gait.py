@@ -17,6 +17,31 @@ import numpy as np
 from replicate.kinematics.model import LEGS
 from replicate.kinematics.workspace import workspace_margin
 
+__all__ = [
+    "CRAWL",
+    "NOMINAL_MARGIN",
+    "REACH_MARGIN",
+    "REACH_OFFSETS",
+    "ROLL_PITCH_SCALE",
+    "SUPPORT_MARGIN",
+    "SWING_CLEARANCE_KEPT",
+    "SWING_REACH_MARGIN",
+    "first_step_lengths",
+    "leg_sequence",
+    "nominal_footholds",
+    "project_to_triangle",
+    "reach_height",
+    "reachable_apex",
+    "rpy_matrix",
+    "shortened_nominal",
+    "shrink_triangle",
+    "smoothstep",
+    "stance_orientation",
+    "support_target",
+    "swing_apex",
+    "swing_point",
+]
+
 #: Crawl order for walking forward (free_gait's static walk).
 CRAWL = ("LH", "LF", "RH", "RF")
 #: Margin by which the support triangle is shrunk [m] (free_gait).

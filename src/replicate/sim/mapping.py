@@ -21,6 +21,13 @@ import pybullet as pb
 
 from replicate.maps import cell_position
 
+__all__ = [
+    "MAX_RAYS",
+    "ElevationMap",
+    "ElevationMapper",
+    "Patch",
+]
+
 #: PyBullet's limit on rays per ``rayTestBatch`` call.
 MAX_RAYS = 16_383
 

@@ -10,6 +10,26 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+__all__ = [
+    "COMMON_DISTANCE",
+    "COMPARED",
+    "MOVED",
+    "SMOOTHING_DISTANCE",
+    "STEP_MEASURES",
+    "WALK_COLUMNS",
+    "compare_planners",
+    "compare_steps",
+    "difference_interval",
+    "foothold_offsets",
+    "max_abs_deg",
+    "max_abs_within",
+    "mean_interval",
+    "smoothed_over_distance",
+    "step_means",
+    "summarise_runs",
+    "walk_digest",
+]
+
 #: Window of the moving average over travelled distance [m] (about one step of the crawl: it
 #: removes the back-and-forth of the static walk, as the paper's figures do).
 SMOOTHING_DISTANCE = 0.1

@@ -37,6 +37,18 @@ from replicate.sim.feet import (
     passive_joint_spring,
 )
 
+__all__ = [
+    "CONTACT_PROCESSING_THRESHOLD",
+    "FRICTION",
+    "MAX_TORQUE",
+    "SPAWN_HEIGHT",
+    "Anchor",
+    "BaseState",
+    "Robot",
+    "TrackingError",
+    "stance_forces",
+]
+
 #: The URDF's effort limit of the actuated joints [N m].
 MAX_TORQUE = 80.0
 #: Joint impedance: stiffness [N m/rad] and damping [N m s/rad]. Chosen by measurement on flat

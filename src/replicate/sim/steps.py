@@ -32,6 +32,16 @@ from replicate.planner import OraclePlanner
 from replicate.sim import gait
 from replicate.sim.world import Heightfield
 
+__all__ = [
+    "STANCE_COLUMNS",
+    "cell_measures",
+    "j_e_at_touchdowns",
+    "plane_tilt",
+    "stance_measures",
+    "stance_residuals",
+    "terrain_patch",
+]
+
 
 def terrain_patch(
     field: Heightfield, hip: np.ndarray, cells: int = 40, resolution: float = 0.02

@@ -73,6 +73,42 @@ from replicate.sim.metrics import max_abs_deg, smoothed_over_distance, walk_dige
 from replicate.sim.robot import FRICTION, SPAWN_HEIGHT, Robot
 from replicate.sim.world import Heightfield, as_heightfield, load_terrain
 
+__all__ = [
+    "BODY_CHECK_EVERY",
+    "CHECK_EVERY",
+    "CONTROL_EVERY",
+    "FALL_HEIGHT",
+    "FALL_TILT",
+    "LOAD_RAMP",
+    "MIN_SHIFT",
+    "PLANNERS",
+    "PLAN_SCAN",
+    "SETTLE_TIME",
+    "SHANK_HEIGHT",
+    "SIMULATION_VERSION",
+    "SLIP_COLUMNS",
+    "SOLVER_ITERATIONS",
+    "START_SCAN",
+    "SWING_FEEDBACK",
+    "SWING_LEAD_LIMIT",
+    "TILT_GAIN",
+    "TILT_INTEGRAL_GAIN",
+    "TILT_INTEGRAL_LIMIT",
+    "TILT_LIMIT",
+    "TIME_STEP",
+    "TOUCHDOWN_FORCE",
+    "WalkConfig",
+    "WalkResult",
+    "check_choice",
+    "check_spawn",
+    "make_planner",
+    "run_walk",
+    "spawn_feet",
+    "stall_cause",
+    "stall_reason",
+    "standing_feet",
+]
+
 PLANNERS = ("cnn", "oracle", "baseline")
 #: A walk's slips table: when each loaded stance ended [s], its leg, its slip [m], how long it
 #: was loaded [s] and the footholds row it began at (-1: the standing start).

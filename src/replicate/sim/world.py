@@ -25,6 +25,25 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
+__all__ = [
+    "DESIGN",
+    "FOOT_TRACKS",
+    "KINDS",
+    "MEASURED_LENGTH",
+    "PLATFORM_START",
+    "PLATFORM_VERSION",
+    "TERRAIN_FRICTION",
+    "USER_START",
+    "Heightfield",
+    "PlatformDesign",
+    "as_heightfield",
+    "feature_field",
+    "flat_ground",
+    "load_terrain",
+    "measured_section",
+    "platform",
+]
+
 #: The platform's size [m] and where it starts ahead of the robot's start [m].
 PLATFORM_LENGTH, PLATFORM_WIDTH = 3.0, 1.5
 PLATFORM_START = 0.55

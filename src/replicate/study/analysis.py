@@ -21,6 +21,18 @@ from scipy import optimize, stats
 from replicate.sim.causes import CAUSES
 from replicate.sim.metrics import mean_interval
 
+__all__ = [
+    "MEASURES",
+    "against_baseline",
+    "alpha_d_summary",
+    "alpha_d_trend",
+    "binomial_interval",
+    "detectable_difference",
+    "distinct_runs",
+    "outcome_rates",
+    "t_test_power",
+]
+
 #: (column of the study table, label) of each measure with an interval.
 MEASURES = (
     ("max_abs_roll_deg", "max |roll| [deg]"),

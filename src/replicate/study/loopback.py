@@ -22,6 +22,14 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
+__all__ = [
+    "LOOPBACK",
+    "bind_to_loopback",
+    "is_loopback",
+    "main",
+    "ray_arguments",
+]
+
 LOOPBACK = "127.0.0.1"
 _LOCAL_NAMES = {"127.0.0.1", "localhost", "::1"}
 
