@@ -491,6 +491,14 @@ ROWS: tuple[Row, ...] = (
         "cost_rule='calibrated' (replicate.calibration); the same maps",
     ),
     Row(
+        "The contrast stretch (the CNN's cost scaled to the labels' spread within 10 cm on "
+        "validation): realised share per foot",
+        ("05_rmse_heatmap.contrast.contrast_stretch",),
+        _contrast("realised_share"),
+        "not in the paper",
+        "calibration target 'contrast' (replicate.calibration.fit_contrast_stretch)",
+    ),
+    Row(
         "Ball feet on the platform, ours (CNN): max abs. pitch, roll [deg]",
         (_platform("ball", "cnn"),),
         _pitch_roll,
