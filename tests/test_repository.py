@@ -240,178 +240,22 @@ def test_readme_study_block_is_the_committed_study():
     assert block == render_readme_study(results)
 
 
-def test_readme_prose_on_the_study_is_the_committed_study():
-    """Every claim of README's paragraph on the alpha_d study, against the committed
-    ``figures/study/results.json`` (rewrite the paragraph when a rerun of notebook 07 fails it)."""
-    readme = " ".join((ROOT / "README.md").read_text().split())
-    assert "both sides of the trade-off, for every foot and both planners" in readme
-    study = json.loads((ROOT / "figures" / "study" / "results.json").read_text())
-    study = study["07_alpha_d_study"]["study"]
-    # "so the block says *stale* until `make study` reruns them"
-    assert study["drawn_stale"] == ("so the block says *stale* until `make study`" in readme)
-    assert "the oracle's max abs. roll shows no trend" in readme
-    trend = {(r["foot"], r["planner"], r["measure"]): r for r in study["trend_per_doubling"]}
-    for foot in ("ball", "flat", "soft"):
-        for planner in ("cnn", "oracle"):
-            assert trend[foot, planner, "step_j_e_touchdown"]["low"] > 0
-            assert trend[foot, planner, "step_moved_share"]["high"] < 0
-            roll = trend[foot, planner, "max_abs_roll_deg"]
-            if (foot, planner) == ("ball", "oracle"):
-                assert roll["low"] < 0 < roll["high"]
-            elif foot == "ball":  # "the CNN's falls by under a degree per doubling"
-                assert -1 < roll["slope"] and roll["high"] < 0
-            else:
-                assert roll["high"] < 0 and trend[foot, planner, "mean_speed_mps"]["low"] > 0
-    for arm in study["summary"]:
-        if arm["planner"] == "baseline":
-            continue
-        share = arm["crossed"] / arm["runs"]
-        if arm["foot"] in ("flat", "soft") and arm["alpha_d"] in (5.0, 10.0):
-            assert share < 0.5, arm
-        if arm["alpha_d"] >= 35:
-            if (arm["foot"], arm["planner"], arm["alpha_d"]) == ("flat", "oracle", 35.0):
-                assert (arm["crossed"], arm["runs"]) == (16, 20) and "16 of 20" in readme
-            else:
-                assert share >= 0.9, arm
+def test_readme_findings_are_the_committed_results():
+    """Every generated README block, the tables and the findings of ``replicate.claims``, is the
+    render of the committed ``results.json`` of its profile (``write_results_md`` refreshes
+    them; ``make reproduce`` and ``make study`` do): no finding is hand-written."""
+    from replicate.claims import CLAIMS
+    from replicate.results import stale_readme_blocks
 
-
-def test_readme_prose_on_the_networks_errors_is_the_committed_confusion_matrix():
-    """README's "about two thirds of the squared test error is at the feasibility border" and
-    "9 % for the released model", against the committed confusion matrices and results.json's
-    ``network.test.border_error_share`` (issue 27's metric)."""
-    import numpy as np
-    import pandas as pd
-
-    from replicate.evaluate import metrics_from_confusion
-
-    readme = " ".join((ROOT / "README.md").read_text().split())
-    assert "About two thirds of the squared test error is at the feasibility border" in readme
-    ours = pd.read_csv(ROOT / "figures" / "default" / "confusion_test.csv", index_col=0)
-    assert 0.60 <= metrics_from_confusion(ours.to_numpy()).border_error_share <= 0.72
-    released = np.loadtxt(
-        reference_file("released_model_test_confusion_matrix.csv", ROOT), delimiter=","
-    )
-    share = metrics_from_confusion(released).border_error_share
-    assert f"{share * 100:.0f} % for the released" in readme
-    # the same metrics as results.json records them (notebook 05), and "On the feasible cells the
-    # network is about half as often exactly right as the released model"
-    network = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
-    network = network["05_rmse_heatmap"]["network"]
-    assert 0.60 <= network["test"]["border_error_share"] <= 0.72
-    assert round(network["released"]["border_error_share"] * 100) == round(share * 100)
-    assert "about half as often exactly right as the released model" in readme
-    ratio = network["test"]["feasible_accuracy"] / network["released"]["feasible_accuracy"]
-    assert 0.4 <= ratio <= 0.6, ratio
-    # "The unseen feet score close to the trained ones (... RMSE within 0.1 class and accuracy
-    # within 0.01 of the trained feet's)"
-    assert "RMSE within 0.1 class and accuracy within 0.01 of the trained feet's" in readme
-    assert abs(network["unseen"]["rmse"] - network["test"]["rmse"]) <= 0.1
-    assert abs(network["unseen"]["accuracy"] - network["test"]["accuracy"]) <= 0.01
-
-
-def test_readme_prose_on_the_planners_offline_is_the_committed_results():
-    """README's "the CNN planner puts each foot where ... `J_e` is lower than at the point-contact
-    baseline's choice, for ball, flat and soft feet", "the exact oracle ... does better still for
-    ball and flat feet; for soft feet the CNN's mean J_e is no higher than the oracle's" (mean J_e
-    per foot, notebook 05) and "the foothold regret ... is zero on most test patches, and the
-    chosen cell is the optimum's" (the regret table), against the committed
-    ``figures/default/results.json``."""
-    readme = " ".join((ROOT / "README.md").read_text().split())
-    assert "is lower than at the point-contact baseline's choice, for ball, flat and soft" in readme
-    assert "does better still for ball and flat feet; for soft feet the CNN's mean" in readme
-    assert "is zero on most test patches, and the chosen cell is the optimum's" in readme
-    results = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
-    offline = results["05_rmse_heatmap"]["offline"]
-    regret = results["05_rmse_heatmap"]["network"]["regret"]
-    for foot in ("ball", "flat", "soft"):
-        j_e = {planner: offline[planner][foot]["J_e_mean"] for planner in offline}
-        assert j_e["cnn"] < j_e["baseline"], (foot, j_e)
-        if foot == "soft":
-            assert j_e["cnn"] <= j_e["oracle"], (foot, j_e)
-        else:
-            assert j_e["oracle"] < j_e["cnn"], (foot, j_e)
-        assert regret[foot]["zero-regret share"] > 0.5, foot
-        assert regret[foot]["median distance [m]"] == 0.0, foot
-
-
-def _side(low: float, high: float) -> str:
-    """Where a 95 % interval lies: "below" zero, "above" zero, or it holds "zero"."""
-    return "below" if high < 0 else "above" if low > 0 else "zero"
-
-
-def test_readme_prose_on_the_platform_runs_is_the_committed_walks():
-    """Each bullet of README's "What the walks found" against notebook 06's intervals in the
-    committed ``figures/default/results.json`` (the per-step table ``steps``, the whole-run and
-    first-metre differences ``differences``, the foothold table and the crossing counts)."""
-    readme = " ".join((ROOT / "README.md").read_text().split())
-    results = json.loads((ROOT / "figures" / "default" / "results.json").read_text())
-    platform = results["06_platform_runs"]["platform"]
-    feet = ("ball", "flat", "soft")
-    steps = {(s["planner"], s["foot"], s["measure"]): s for s in platform["steps"]}
-    step = {key: _side(s["low"], s["high"]) for key, s in steps.items()}
-    moved = {(o["planner"], o["foot"]): o for o in platform["foothold_offsets"]}
-    tilt = {}
-    for row in platform["differences"]:
-        for key, value in row.items():
-            if key.endswith("_difference_ci95"):
-                tilt[row["planner"], row["foot"], key] = _side(*value)
-
-    # "The exact oracle moves about half of the footholds or more by over 3 cm, and its walking
-    # foot lands where its analytic cost J_e is lower than the baseline's, for every foot, with
-    # intervals that exclude zero."
-    assert "The exact oracle moves about half of the footholds or more by over 3 cm" in readme
-    for foot in feet:
-        assert moved["oracle", foot]["moved_share"] >= 0.45, foot
-        assert step["oracle", foot, "j_e_touchdown"] == "below", foot
-        # "The CNN moves fewer feet"
-        assert moved["cnn", foot]["moved_share"] < moved["oracle", foot]["moved_share"], foot
-    # "its `J_e` at touchdown is lower than the baseline's for every foot (intervals exclude
-    # zero)"
-    assert "its `J_e` at touchdown is lower than the baseline's for every foot (intervals" in readme
-    cnn_j_e = {foot: step["cnn", foot, "j_e_touchdown"] for foot in feet}
-    assert set(cnn_j_e.values()) == {"below"}, cnn_j_e
-
-    # "Ours (CNN) minus the baseline in max |roll| and |pitch| lies within the seed-to-seed spread
-    # for every foot, over the whole run and over the first metre (every interval includes zero),
-    # and so does the tilt residual per stance, for the oracle too."
-    assert "(every interval includes zero), and so does the tilt residual per stance" in readme
-    for foot in feet:
-        for planner in ("cnn", "oracle"):
-            assert step[planner, foot, "tilt_residual_deg"] == "zero", (planner, foot)
-        for key in [k for k in tilt if k[:2] == ("cnn", foot)]:
-            assert tilt[key] == "zero", key
-    # "The exact oracle ... tilts the base *more* than the baseline with soft feet (max |pitch|,
-    # whole run and first metre: intervals above zero ...): its soft-foot footholds lie higher
-    # than the nominals on average"
-    assert "tilts the base *more* than the baseline with soft feet (max |pitch|" in readme
-    for window in ("", "_1m"):
-        assert tilt["oracle", "soft", f"max_abs_pitch_deg{window}_difference_ci95"] == "above"
-    assert moved["oracle", "soft"]["height_change_m"] > 0
-
-    # "The oracle's soft-foot stances and the CNN's flat-foot stances slip less than the
-    # baseline's (intervals below zero), and both planners' ball-foot stances slightly more (above
-    # zero); the CNN's soft-foot and the oracle's flat-foot slips do not differ from the
-    # baseline's."
-    assert "The oracle's soft-foot stances and the CNN's flat-foot stances slip less" in readme
-    assert "the CNN's soft-foot and the oracle's flat-foot slips do not differ" in readme
-    slip = {(p, foot): step[p, foot, "slip_m"] for p in ("cnn", "oracle") for foot in feet}
-    assert slip == {
-        ("oracle", "soft"): "below",
-        ("cnn", "flat"): "below",
-        ("oracle", "ball"): "above",
-        ("cnn", "ball"): "above",
-        ("cnn", "soft"): "zero",
-        ("oracle", "flat"): "zero",
-    }, slip
-
-    # "Nearly every run crosses the 2.5 m (one oracle run with flat feet falls ...)"
-    assert "Nearly every run crosses the 2.5 m (one oracle run with flat feet falls" in readme
-    failed = {
-        (row["planner"], row["foot"]): row["falls"] + row["stuck"]
-        for row in platform["summary"]
-        if row["falls"] + row["stuck"]
+    readme = (ROOT / "README.md").read_text()
+    results = {
+        profile: json.loads((ROOT / "figures" / profile / "results.json").read_text())
+        for profile in ("default", "study")
     }
-    assert failed == {("oracle", "flat"): 1}, failed
+    assert stale_readme_blocks(readme, results) == []
+    for profile, blocks in CLAIMS.items():
+        for name in blocks:
+            assert f"<!-- claims:{name}:begin" in readme, (profile, name)
 
 
 def _ablation_module(monkeypatch):
@@ -481,9 +325,6 @@ def test_readme_prose_on_the_ablation_is_the_committed_runs():
     assert len(recalibrated) >= 2
     assert all(recalibrated[s]["rmse"] > default[s]["rmse"] for s in recalibrated)
     labels = committed["labels"]
-    border = labels["default"]
-    assert f"on average {border['step_to_infeasible_mean']:.1f} classes below" in readme
-    assert f"({100 * border['step_to_infeasible_ge_8']:.0f} % of those cells 8 or more" in readme
     for ramp, variant in (("0.04", "margin ramp 4 cm"), ("0.08", "margin ramp 8 cm")):
         step = labels[f"margin_scale {ramp}"]["step_to_infeasible_mean"]
         assert abs(step - labels["default"]["step_to_infeasible_mean"]) < 0.5

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from replicate.claims import CLAIMS, claims_markers
 from replicate.paper import (
     DATASET,
     FIG6_MAX_COST_SAMPLES,
@@ -46,12 +47,14 @@ __all__ = [
     "ours",
     "provenance_problems",
     "readme_block",
+    "readme_blocks",
     "refresh_readme",
     "render_readme_study",
     "render_readme_summary",
     "render_results",
     "report_keys",
     "sections",
+    "stale_readme_blocks",
     "step_report",
     "write_results_md",
 ]
@@ -1024,24 +1027,65 @@ def readme_block(text: str, markers: tuple[str, str] = (README_BEGIN, README_END
 
 
 def refresh_readme(results: dict[str, Any], readme: Path, profile: str = README_PROFILE) -> bool:
-    """Rewrite the README's generated block of ``profile`` (:data:`README_BLOCKS`) from
-    ``results``; only the block changes. Returns whether the file changed (False, too, when it
-    has no markers or the profile no block: nothing to refresh)."""
-    if not readme.is_file() or profile not in README_BLOCKS:
+    """Rewrite the README's generated blocks of ``profile`` (:func:`readme_blocks`: its table
+    and its claims) from ``results``; only the blocks change. Returns whether the file changed
+    (False, too, when it has no markers or the profile no block: nothing to refresh)."""
+    if not readme.is_file():
         return False
-    begin, end_marker, render = README_BLOCKS[profile]
     text = readme.read_text()
-    try:
-        old = readme_block(text, (begin, end_marker))
-    except ValueError:
-        return False
-    new = render(results)
-    if new == old:
-        return False
-    start = text.index(begin) + len(begin)
-    end = text.index(end_marker, start)
-    atomic_write_bytes(readme, (text[:start] + "\n" + new + text[end:]).encode())
-    return True
+    changed = False
+    for begin, end_marker, render in readme_blocks(profile):
+        try:
+            old = readme_block(text, (begin, end_marker))
+        except ValueError:
+            continue
+        new = render(results)
+        if new == old:
+            continue
+        start = text.index(begin) + len(begin)
+        end = text.index(end_marker, start)
+        text = text[:start] + "\n" + new + text[end:]
+        changed = True
+    if changed:
+        atomic_write_bytes(readme, text.encode())
+    return changed
+
+
+def stale_readme_blocks(readme: str, results: dict[str, dict[str, Any]]) -> list[str]:
+    """The generated blocks of README text ``readme`` that are not the render of ``results``
+    (profile -> its results.json) or whose markers are missing: ``[]`` when all are current."""
+    stale = []
+    for profile, data in results.items():
+        for begin, end_marker, render in readme_blocks(profile):
+            try:
+                current = readme_block(readme, (begin, end_marker)) == render(data)
+            except ValueError:
+                current = False
+            if not current:
+                stale.append(begin)
+    return stale
+
+
+def _claim(render: Callable[[dict[str, Any]], str]) -> Callable[[dict[str, Any]], str]:
+    """A claim block's render that says which key it lacks instead of failing."""
+
+    def safe(results: dict[str, Any]) -> str:
+        try:
+            return render(results)
+        except KeyError as err:
+            return f"Not run: the results lack {err}.\n"
+
+    return safe
+
+
+def readme_blocks(profile: str) -> list[tuple[str, str, Callable[[dict[str, Any]], str]]]:
+    """Every generated README block of ``profile``: its table (:data:`README_BLOCKS`) and its
+    findings (:data:`replicate.claims.CLAIMS`), as (begin marker, end marker, render)."""
+    blocks = [README_BLOCKS[profile]] if profile in README_BLOCKS else []
+    source = f"figures/{profile}/results.json"
+    for name, render in CLAIMS.get(profile, {}).items():
+        blocks.append((*claims_markers(name, source), _claim(render)))
+    return blocks
 
 
 #: The study's README block: notebook 07's trends, from the committed ``study`` results.

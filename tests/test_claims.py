@@ -1,0 +1,112 @@
+"""Findings written by the results (issue 40): the wording rules, and a results.json whose
+intervals are moved across zero renders the other wording into a README that the repository's
+check then finds current."""
+
+from __future__ import annotations
+
+import copy
+import json
+import shutil
+
+import pytest
+
+from replicate.claims import (
+    claims_markers,
+    join,
+    render_network,
+    render_study,
+    render_walks,
+    side,
+    sides_phrase,
+)
+from replicate.paths import project_root
+from replicate.results import readme_block, stale_readme_blocks, write_results_md
+
+ROOT = project_root()
+WORDS = {"below": "lower", "above": "higher", "zero": "no different"}
+
+
+def _committed(profile: str) -> dict:
+    return json.loads((ROOT / "figures" / profile / "results.json").read_text())
+
+
+def test_side_and_phrases():
+    assert (side(-2.0, -0.1), side(0.1, 2.0), side(-1.0, 1.0)) == ("below", "above", "zero")
+    assert side(float("nan"), float("nan")) == "zero"  # undefined: no claim of a direction
+    assert join([]) == "" and join(["a"]) == "a" and join(["a", "b", "c"]) == "a, b and c"
+    phrase = sides_phrase({"ball": "below", "flat": "zero", "soft": "below"}, WORDS)
+    assert phrase == (
+        "lower for ball and soft feet (intervals below zero); no different for flat feet "
+        "(the interval holding zero)"
+    )
+    assert sides_phrase(dict.fromkeys(("ball", "flat", "soft"), "above"), WORDS).startswith(
+        "higher for every foot"
+    )
+
+
+def test_the_network_claim_follows_the_unseen_feet_and_the_regret():
+    results = copy.deepcopy(_committed("default"))
+    network = results["05_rmse_heatmap"]["network"]
+    network["unseen"]["rmse"] = network["test"]["rmse"] + 0.005
+    network["unseen"]["accuracy"] = network["test"]["accuracy"]
+    assert "score as well as the trained ones" in render_network(results)
+    network["unseen"]["rmse"] = network["test"]["rmse"] + 0.4
+    assert "score worse than the trained ones (+0.400 class" in render_network(results)
+    for foot in ("ball", "flat", "soft"):
+        network["regret"][foot]["zero-regret share"] = 0.3
+    assert "zero on fewer than half of the test patches" in render_network(results)
+
+
+def _move_across_zero(default: dict, study: dict) -> None:
+    """Three intervals moved across zero: the CNN's ball-foot J_e at touchdown (now above), the
+    CNN's soft-foot max |roll| difference (now above), the study's CNN ball-foot roll trend (now
+    above)."""
+    platform = default["06_platform_runs"]["platform"]
+    for row in platform["steps"]:
+        if (row["planner"], row["foot"], row["measure"]) == ("cnn", "ball", "j_e_touchdown"):
+            row["low"], row["high"] = 0.5, 2.0
+    for row in platform["differences"]:
+        if (row["planner"], row["foot"]) == ("cnn", "soft"):
+            row["max_abs_roll_deg_difference_ci95"] = [0.3, 1.1]
+    for row in study["07_alpha_d_study"]["study"]["trend_per_doubling"]:
+        if (row["foot"], row["planner"], row["measure"]) == ("ball", "cnn", "max_abs_roll_deg"):
+            row["low"], row["high"] = 0.2, 0.9
+
+
+def test_results_moved_across_zero_render_the_other_wording(tmp_path):
+    default, study = _committed("default"), _committed("study")
+    before = {"walks": render_walks(default), "study": render_study(study)}
+    _move_across_zero(default, study)
+    walks, trend = render_walks(default), render_study(study)
+    assert "lower for every foot" in before["walks"]
+    assert "higher for ball feet (the interval above zero)" in walks
+    assert "more with soft feet in max |roll| over the whole run" in walks
+    assert "leave the measured tilt as the baseline's" in before["walks"]
+    assert "the measured tilt differs from the baseline's" in walks
+    assert "up for the CNN with ball feet (the interval above zero)" in trend
+    assert trend != before["study"]
+
+    # The committed tree, its results replaced: rendered, every block is current again.
+    shutil.copy(ROOT / "README.md", tmp_path / "README.md")
+    for profile, data in (("default", default), ("study", study)):
+        folder = tmp_path / "figures" / profile
+        folder.mkdir(parents=True)
+        (folder / "results.json").write_text(json.dumps(data))
+    readme = (tmp_path / "README.md").read_text()
+    assert stale_readme_blocks(readme, {"default": default, "study": study})  # stale now
+    write_results_md("default", tmp_path)
+    write_results_md("study", tmp_path)
+    readme = (tmp_path / "README.md").read_text()
+    assert stale_readme_blocks(readme, {"default": default, "study": study}) == []
+    markers = claims_markers("walks", "figures/default/results.json")
+    assert "higher for ball feet" in readme_block(readme, markers)
+
+
+def test_a_claim_names_the_key_it_lacks():
+    from replicate.results import readme_blocks
+
+    renders = {begin: render for begin, _, render in readme_blocks("default")}
+    walks = next(r for b, r in renders.items() if "claims:walks" in b)
+    assert walks({"profile": "default"}).startswith("Not run: the results lack")
+    with pytest.raises(KeyError):
+        render_walks({})
