@@ -25,6 +25,7 @@ __all__ = [
     "join",
     "render_network",
     "render_offline",
+    "render_safely",
     "render_study",
     "render_walks",
     "side",
@@ -414,6 +415,15 @@ def render_study(results: Mapping[str, Any]) -> str:
 
 
 _TREND = {"above": "up", "below": "down", "zero": "no trend"}
+
+
+def render_safely(render: Callable[[Mapping[str, Any]], str], results: Mapping[str, Any]) -> str:
+    """``render(results)``, or a line naming the key the results lack (a notebook's conclusion
+    cell and README's block say what did not run instead of failing)."""
+    try:
+        return render(results)
+    except KeyError as err:
+        return f"Not run: the results lack {err}.\n"
 
 
 def claims_markers(name: str, source: str) -> tuple[str, str]:

@@ -7,13 +7,14 @@ rows summarise notebook 06's per-condition means with their 95 % intervals (Stud
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from replicate.claims import CLAIMS, claims_markers
+from replicate.claims import CLAIMS, claims_markers, render_safely
 from replicate.paper import (
     DATASET,
     FIG6_MAX_COST_SAMPLES,
@@ -1070,14 +1071,7 @@ def stale_readme_blocks(readme: str, results: dict[str, dict[str, Any]]) -> list
 
 def _claim(render: Callable[[dict[str, Any]], str]) -> Callable[[dict[str, Any]], str]:
     """A claim block's render that says which key it lacks instead of failing."""
-
-    def safe(results: dict[str, Any]) -> str:
-        try:
-            return render(results)
-        except KeyError as err:
-            return f"Not run: the results lack {err}.\n"
-
-    return safe
+    return functools.partial(render_safely, render)
 
 
 def readme_blocks(profile: str) -> list[tuple[str, str, Callable[[dict[str, Any]], str]]]:
