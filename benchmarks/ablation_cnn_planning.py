@@ -43,6 +43,8 @@ FEET = ("ball", "flat", "soft")
 #: The platform's maps: the baseline's walks of seeds 0-1 (replicate.sim.recording).
 PLATFORM_SEEDS = (0, 1)
 FIGURES = Path("figures/default")
+#: Validation patches (all 13 feet each) the calibrations are fit on: 300 of the 750.
+VALIDATION_PATCHES = 300
 
 
 def dataset(variant: str, out: Path) -> Path:
@@ -91,10 +93,11 @@ def train_variant(variant: str, seed: int, out: Path) -> Path:
     return target
 
 
-def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
-    """Every number of one network under both rules (cached as JSON under ``out/scores``)."""
+def score_network(variant: str, seed: int, out: Path, maps: dict, references: dict) -> dict:
+    """Every number of one network under each rule (cached as JSON under ``out/scores``);
+    ``references``: the oracle's and the baseline's plans per (maps, foot), shared by every
+    network (one label spec for all: the wide dataset adopts the default's)."""
     from replicate.calibration import (
-        fit_calibration,
         fit_contrast_stretch,
         reliability_curve,
         validation_pairs,
@@ -102,6 +105,7 @@ def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
     from replicate.checkpoint import load_checkpoint
     from replicate.contrast import compare_on_maps, summarise_comparison
     from replicate.foot import get_foot
+    from replicate.monotone import MonotoneMap
     from replicate.paths import dataset_dir
     from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
     from replicate.rebalance import read_classes
@@ -119,8 +123,11 @@ def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
     default = Dataset(dataset_dir("default"))
     normalisers = default.label_spec.normalisers
     cnn = CnnPlanner.from_checkpoint(path, backend="eager", threads=None)
-    mapping, curve = fit_calibration(cnn, own)  # on its own dataset's validation split
-    maps_by_rule = {"isotonic": mapping, "contrast": fit_contrast_stretch(cnn, own)}
+    # both fit on the first VALIDATION_PATCHES patches of its own dataset's validation split
+    expected, true = validation_pairs(cnn, own, VALIDATION_PATCHES)
+    mapping, curve = MonotoneMap.fit(expected, true), reliability_curve(expected, true)
+    stretch = fit_contrast_stretch(cnn, own, VALIDATION_PATCHES)
+    maps_by_rule = {"isotonic": mapping, "contrast": stretch}
     planners = {"feasible_expectation": cnn} | {
         rule: CnnPlanner(
             cnn.model,
@@ -133,7 +140,6 @@ def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
         )
         for rule, m in maps_by_rule.items()
     }
-    expected, true = validation_pairs(cnn, own)
     after = reliability_curve(mapping(expected), true)
     table, _ = read_classes(dataset_dir("default"), default.metadata["config_key"])
     test, _ = _split_metrics(cnn.model, default, table, "test")
@@ -145,6 +151,7 @@ def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
         "test_rmse": test["rmse"],
         "test_feasible_rmse": test["feasible_rmse"],
         "calibration": {rule: m.as_dict() for rule, m in maps_by_rule.items()},
+        "validation_patches": VALIDATION_PATCHES,
         "reliability_gap": curve.gap(),
         "reliability_gap_calibrated": after.gap(),
         "reliability": {
@@ -163,7 +170,15 @@ def score_network(variant: str, seed: int, out: Path, maps: dict) -> dict:
             for foot in FEET:
                 m, n, legs = sets[foot]
                 compared = compare_on_maps(
-                    planner, oracle, baseline, m, n, legs, get_foot(foot), normalisers
+                    planner,
+                    oracle,
+                    baseline,
+                    m,
+                    n,
+                    legs,
+                    get_foot(foot),
+                    normalisers,
+                    reference=references[where, foot],
                 )
                 result["rules"][rule][where][foot] = summarise_comparison(compared)
     atomic_write_json(cached, result)
@@ -196,9 +211,22 @@ def evaluation_maps(out: Path) -> dict:
 
 def score_all(out: Path) -> None:
     """Score every trained network found (:func:`score_network`) and write the table."""
+    from replicate.contrast import reference_plans
+    from replicate.foot import get_foot
+    from replicate.paths import dataset_dir, default_network
+    from replicate.planner import BaselinePlanner, OraclePlanner
+    from replicate.shards import Dataset
+
     maps = evaluation_maps(out)
+    oracle, baseline = OraclePlanner.from_checkpoint(default_network()), BaselinePlanner()
+    normalisers = Dataset(dataset_dir("default")).label_spec.normalisers
+    references = {
+        (where, foot): reference_plans(oracle, baseline, *sets[foot], get_foot(foot), normalisers)
+        for where, sets in maps.items()
+        for foot in FEET
+    }
     results = [
-        score_network(v, s, out, maps)
+        score_network(v, s, out, maps, references)
         for v in VARIANTS
         for s in SEEDS
         if network(v, s, out).is_file()
@@ -214,6 +242,44 @@ def write_table(results: list[dict]) -> None:
     atomic_write_json(FIGURES / "ablation_cnn_planning.json", {"runs": results})
 
 
+#: The test RMSE of the committed network (notebook 05) and the most a winner may add to it.
+RMSE_TODAY, RMSE_MARGIN = 1.436, 0.05
+
+
+def _mean_regret(runs: list[dict], rule: str) -> float:
+    """The mean over seeds, feet and both sets of maps of the CNN's mean regret [classes] on the
+    oracle's eq. 1 objective: how far its choices are from the oracle's, what "plans like the
+    oracle" means."""
+    return float(
+        np.mean(
+            [
+                r["rules"][rule][where][foot]["regret_mean"]
+                for r in runs
+                for where in r["rules"][rule]
+                for foot in FEET
+            ]
+        )
+    )
+
+
+def winner(results: list[dict]) -> tuple[str, str, float, float]:
+    """The (variant, rule) of the lowest mean regret among those whose mean test RMSE is at
+    most :data:`RMSE_TODAY` + :data:`RMSE_MARGIN`, with its regret and RMSE."""
+    best = None
+    for variant in VARIANTS:
+        runs = [r for r in results if r["variant"] == variant]
+        if not runs:
+            continue
+        rmse = float(np.mean([r["test_rmse"] for r in runs]))
+        if rmse > RMSE_TODAY + RMSE_MARGIN:
+            continue
+        for rule in RULES:
+            regret = _mean_regret(runs, rule)
+            if best is None or regret < best[2]:
+                best = (variant, rule, regret, rmse)
+    return best
+
+
 def render_table(results: list[dict]) -> str:
     """The table of every scored network and rule (the seeds' mean and range)."""
     rows = []
@@ -227,7 +293,12 @@ def render_table(results: list[dict]) -> str:
                 "isotonic": f"{variant} + calibrated (isotonic)",
                 "contrast": f"{variant} + contrast stretch",
             }[rule]
-            cells = [name, ", ".join(str(r["seed"]) for r in runs), _mean(runs, "test_rmse")]
+            cells = [
+                name,
+                ", ".join(str(r["seed"]) for r in runs),
+                _mean(runs, "test_rmse"),
+                f"{_mean_regret(runs, rule):.3f}",
+            ]
             for where in ("test", "platform"):
                 for foot in FEET:
                     numbers = [r["rules"][rule][where][foot] for r in runs]
@@ -238,7 +309,7 @@ def render_table(results: list[dict]) -> str:
                     cells.append(" / ".join(_range(v) for v in (share, matched, ratio, moved)))
             rows.append("| " + " | ".join(cells) + " |")
     header = (
-        "| variant | seeds | test RMSE | "
+        "| variant | seeds | test RMSE | mean regret [classes] | "
         + " | ".join(f"{w} {f}" for w in ("test", "platform") for f in FEET)
         + " |"
     )
@@ -253,16 +324,54 @@ def render_table(results: list[dict]) -> str:
             "baseline the CNN realises at alpha_d 35 (`contrast.realised_share`), the same with",
             "the CNN's map stretched to the oracle's spread on each map (a diagnostic of how much",
             "of the gap is contrast), the median over maps of the CNN's spread over the oracle's",
-            "within 5 cm of the nominal (`contrast.map_contrast`), and the CNN's choices moved",
-            "> 3 cm [%]. `test`: every test patch (LF nominal); `platform`: the platform's maps",
-            "as the baseline's walks of seeds 0-1 saw them (`sim.recording`).",
+            "within 5 cm of the nominal (`contrast.map_contrast`), and the share of the CNN's",
+            "choices moved more than 3 cm [%]. `test`: every test patch (LF nominal);",
+            "`platform`: the platform's maps as the baseline's walks of seeds 0-1 saw them",
+            "(`sim.recording`). Each share's 95 % bootstrap interval over maps, the slopes, the",
+            "regrets and the calibrations are in `ablation_cnn_planning.json`; notebook 05 draws",
+            "the committed network's.",
+            *_missing_seeds(results),
             "",
             header,
-            "| " + " | ".join(["---"] * (3 + 2 * len(FEET))) + " |",
+            "| " + " | ".join(["---"] * (4 + 2 * len(FEET))) + " |",
             *rows,
+            "",
+            *_verdict(results),
             "",
         ]
     )
+
+
+def _missing_seeds(results: list[dict]) -> list[str]:
+    """A line naming the variants with fewer than :data:`SEEDS` scored."""
+    short = [
+        f"`{v}` (seeds {', '.join(str(r['seed']) for r in results if r['variant'] == v)} of "
+        f"{', '.join(map(str, SEEDS))}; `train --variant {v} --seed <k>` trains the rest)"
+        for v in VARIANTS
+        if {r["seed"] for r in results if r["variant"] == v} < set(SEEDS)
+    ]
+    return ["", "Not yet complete: " + "; ".join(short) + "."] if short else []
+
+
+def _verdict(results: list[dict]) -> list[str]:
+    """The adoption rule's outcome, in words written from the table's numbers."""
+    if not results:
+        return ["No network scored."]
+    variant, rule, regret, rmse = winner(results)
+    current = _mean_regret([r for r in results if r["variant"] == "current"], RULES[0])
+    name = {
+        "feasible_expectation": "the default rule",
+        "isotonic": "the isotonic calibration",
+        "contrast": "the contrast stretch",
+    }[rule]
+    same = variant == "current" and rule == RULES[0]
+    return [
+        "Adoption rule: the lowest mean regret (the CNN's choices against the oracle's on the "
+        f"oracle's eq. 1 objective, over the feet and both sets of maps) among the rows whose "
+        f"test RMSE is at most {RMSE_TODAY} + {RMSE_MARGIN}. Lowest: `{variant}` with {name} "
+        f"({regret:.3f} classes, test RMSE {rmse:.3f}; the current default {current:.3f}): "
+        + ("the default planner stays as it is." if same else "it becomes the default planner.")
+    ]
 
 
 def _relative(path: Path) -> str:

@@ -14,6 +14,7 @@ from replicate.contrast import (
     contrast_table,
     map_contrast,
     realised_share,
+    reference_plans,
 )
 from replicate.cost import CostNormalisers
 from replicate.foot import get_foot
@@ -76,6 +77,21 @@ def test_the_oracle_compared_with_itself_realises_all_its_gain(rng):
         CostNormalisers(),
     )
     assert len(table) == 4
+    reference = reference_plans(
+        oracle, BaselinePlanner(), maps, [(20, 20)] * 4, legs, get_foot("ball"), CostNormalisers()
+    )
+    again = compare_on_maps(
+        oracle,
+        None,
+        None,
+        maps,
+        [(20, 20)] * 4,
+        legs,
+        get_foot("ball"),
+        CostNormalisers(),
+        reference=reference,
+    )
+    assert again.equals(table)  # a reference computed once serves every CNN
     np.testing.assert_allclose(table["je_cnn"], table["je_oracle"])
     np.testing.assert_allclose(table["je_cnn_matched"], table["je_oracle"])  # ratio 1
     np.testing.assert_allclose(table["regret"], 0.0)

@@ -415,3 +415,25 @@ def test_every_module_names_its_public_api():
         unknown = sorted(set(names) - defined)
         assert not unknown, f"{path.relative_to(ROOT)}: __all__ lists undefined {unknown}"
     assert not missing, f"modules without __all__: {missing}"
+
+
+def test_the_cnn_planning_table_is_its_committed_runs(monkeypatch):
+    """``figures/default/ablation_cnn_planning.md`` is the render of the committed
+    ``ablation_cnn_planning.json`` (``benchmarks/ablation_cnn_planning.py score`` writes both),
+    every run a variant and seed of the script, at most once, each with the weights' digest."""
+    import importlib.util
+    import sys
+
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    spec = importlib.util.spec_from_file_location(
+        "ablation_cnn_planning", ROOT / "benchmarks" / "ablation_cnn_planning.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "ablation_cnn_planning", module)
+    spec.loader.exec_module(module)
+    folder = ROOT / "figures" / "default"
+    runs = json.loads((folder / "ablation_cnn_planning.json").read_text())["runs"]
+    assert (folder / "ablation_cnn_planning.md").read_text() == module.render_table(runs)
+    assert {r["variant"] for r in runs} <= set(module.VARIANTS)
+    assert len({(r["variant"], r["seed"]) for r in runs}) == len(runs)
+    assert all(len(r["model_sha256"]) == 64 and set(r["rules"]) == set(module.RULES) for r in runs)

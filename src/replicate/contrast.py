@@ -43,6 +43,7 @@ __all__ = [
     "contrast_table",
     "map_contrast",
     "realised_share",
+    "reference_plans",
     "summarise_comparison",
 ]
 
@@ -157,7 +158,7 @@ def realised_share(
     if not c.shape == o.shape == b.shape:
         raise ValueError(f"paired arrays of one shape, got {c.shape}, {o.shape}, {b.shape}")
     keep = np.isfinite(c) & np.isfinite(o) & np.isfinite(b)
-    gain_c, gain_o = (b - c)[keep], (b - o)[keep]
+    gain_c, gain_o = b[keep] - c[keep], b[keep] - o[keep]  # inf - inf never formed
     if not gain_o.size or gain_o.mean() <= 0:
         return (float("nan"),) * 3
     rng = np.random.default_rng(seed)
@@ -175,6 +176,33 @@ def _plan(planner, elevation, nominal, foot, leg):
         return err.fallback
 
 
+def reference_plans(
+    oracle,
+    baseline,
+    maps: np.ndarray,
+    nominals: Sequence[tuple[int, int]],
+    legs: Sequence[str],
+    foot: FootShape,
+    normalisers: CostNormalisers,
+    resolution: float = 0.02,
+) -> list[tuple[np.ndarray, np.ndarray, object, object]]:
+    """What :func:`compare_on_maps` needs of the oracle and the baseline, per map: ``J_e``
+    (eq. 6 on ``normalisers``), the oracle's eq. 1 total, the oracle's and the baseline's
+    choices. Computed once, it serves every CNN scored on the same maps."""
+    out = []
+    for elevation, nominal, leg in zip(maps, nominals, legs, strict=True):
+        nominal = (int(nominal[0]), int(nominal[1]))
+        out.append(
+            (
+                terrain_cost(elevation, foot, resolution, normalisers=normalisers),
+                oracle.total_map(elevation, nominal, foot, leg),
+                _plan(oracle, elevation, nominal, foot, leg),
+                _plan(baseline, elevation, nominal, foot, leg),
+            )
+        )
+    return out
+
+
 def compare_on_maps(
     cnn,
     oracle,
@@ -185,6 +213,7 @@ def compare_on_maps(
     foot: FootShape,
     normalisers: CostNormalisers,
     resolution: float = 0.02,
+    reference: list | None = None,
 ) -> pd.DataFrame:
     """The three planners on the same maps ``(N, H, W)`` (each in its leg's frame, hip-relative
     heights, NaN = missing), one row per map: ``J_e`` (eq. 6, on ``normalisers``, the labels')
@@ -195,7 +224,8 @@ def compare_on_maps(
     eq. 1 total (``regret``, classes), :func:`map_contrast` of the CNN's cost map against
     the oracle's, and ``je_cnn_matched``: ``J_e`` at the cell the CNN would choose were its cost
     map stretched to the oracle's spread within 10 cm on that map (a diagnostic of how much of
-    the gap is contrast; it uses the oracle's number, so it is no planner)."""
+    the gap is contrast; it uses the oracle's number, so it is no planner). ``reference``: the
+    maps' :func:`reference_plans`, when computed before (for several CNNs on the same maps)."""
     maps = np.asarray(maps, dtype=np.float32)
     nominals = [tuple(int(v) for v in n) for n in nominals]
     if not len(maps) == len(nominals) == len(legs):
@@ -206,15 +236,16 @@ def compare_on_maps(
         cnn_choices = [
             _plan(cnn, e, n, foot, leg) for e, n, leg in zip(maps, nominals, legs, strict=True)
         ]
+    if reference is None:
+        reference = reference_plans(
+            oracle, baseline, maps, nominals, legs, foot, normalisers, resolution
+        )
+    if len(reference) != len(maps):
+        raise ValueError(f"{len(maps)} maps but a reference of {len(reference)}")
     rows = []
-    for k, (elevation, nominal, leg) in enumerate(zip(maps, nominals, legs, strict=True)):
-        j_e = terrain_cost(elevation, foot, resolution, normalisers=normalisers)
-        total = oracle.total_map(elevation, nominal, foot, leg)
-        choices = {
-            "cnn": cnn_choices[k],
-            "oracle": _plan(oracle, elevation, nominal, foot, leg),
-            "baseline": _plan(baseline, elevation, nominal, foot, leg),
-        }
+    for k, nominal in enumerate(nominals):
+        j_e, total, oracle_choice, baseline_choice = reference[k]
+        choices = {"cnn": cnn_choices[k], "oracle": oracle_choice, "baseline": baseline_choice}
         row: dict[str, float] = {}
         feasible = np.isfinite(choices["oracle"].cost_map)  # the exact oracle's feasibility
         for name, choice in choices.items():
