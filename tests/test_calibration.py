@@ -122,6 +122,9 @@ def test_calibration_is_fit_on_validation_cells_and_carried_everywhere(small_dat
     assert stored["model_sha256"] == weights  # the weights are untouched
     assert MonotoneMap.from_dict(stored["calibration"]).as_dict() == mapping.as_dict()
     calibrated = CnnPlanner.from_checkpoint(path, backend="eager", cost_rule="calibrated")
+    # the default backend (ONNX Runtime, exported beside the checkpoint) takes it as well
+    default = CnnPlanner.from_checkpoint(path, cost_rule="calibrated")
+    assert default.calibration.as_dict() == mapping.as_dict()
     plain = CnnPlanner.from_checkpoint(path, backend="eager")
     patch = example_patch(np.random.default_rng(0)).astype(np.float64)
     foot = FootShape(2.4, 2.4)

@@ -22,6 +22,7 @@ validation split and fits the remedy the issue names:
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -77,14 +78,12 @@ def reliability_curve(
     return ReliabilityCurve(mean_e, mean_t, cells, np.append(edges[kept], edges[kept[-1] + 1]))
 
 
-def validation_pairs(
-    planner: CnnPlanner, dataset_dir: str | Path, patches: int | None = None, split: str = "val"
-) -> tuple[np.ndarray, np.ndarray]:
-    """The network's feasible expectation (the planner's cost map by rule
-    ``"feasible_expectation"``, whatever its own rule) and the label's fractional class of every
-    cell of ``split``'s rows (every foot of its first ``patches`` patches; all by default)
-    where both are finite: the planner deems the cell feasible and the label is feasible. 1-D
-    arrays, one entry per such cell."""
+def _validation_maps(
+    planner: CnnPlanner, dataset_dir: str | Path, patches: int | None, split: str
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Batches of ``split``'s rows (every foot of its first ``patches`` patches; all by default):
+    the planner's cost maps by rule ``"feasible_expectation"`` (whatever its own rule, restored
+    after) and the labels' fractional class maps, ``(B, 40, 40)`` each."""
     data = Dataset(dataset_dir)
     rows = data.rows(split)
     if patches is not None:
@@ -94,18 +93,29 @@ def validation_pairs(
         raise ValueError(f"{dataset_dir} has no {split!r} rows to calibrate on")
     rule, calibration = planner.cost_rule, planner.calibration
     planner.cost_rule, planner.calibration = "feasible_expectation", None
-    expected, true = [], []
     try:
         for start in range(0, len(rows), 256):
             x, f, labels = data.gather(rows[start : start + 256])
             # the dataset stores feet as float32 (2.4 -> 2.4000001): back to their decimals
             feet = [FootShape(round(float(cp), 6), round(float(cr), 6)) for cp, cr in f]
-            e = planner.cost_maps(x.astype(np.float32), feet)
-            t = planner.table.fractional_classes(level_costs(labels))
-            keep = np.isfinite(e) & np.isfinite(t)
-            expected.append(e[keep]), true.append(t[keep])
+            costs = planner.cost_maps(x.astype(np.float32), feet)
+            yield costs, planner.table.fractional_classes(level_costs(labels))
     finally:
         planner.cost_rule, planner.calibration = rule, calibration
+
+
+def validation_pairs(
+    planner: CnnPlanner, dataset_dir: str | Path, patches: int | None = None, split: str = "val"
+) -> tuple[np.ndarray, np.ndarray]:
+    """The network's feasible expectation (the planner's cost map by rule
+    ``"feasible_expectation"``, whatever its own rule) and the label's fractional class of every
+    cell of ``split``'s rows (every foot of its first ``patches`` patches; all by default)
+    where both are finite: the planner deems the cell feasible and the label is feasible. 1-D
+    arrays, one entry per such cell."""
+    expected, true = [], []
+    for e, t in _validation_maps(planner, dataset_dir, patches, split):
+        keep = np.isfinite(e) & np.isfinite(t)
+        expected.append(e[keep]), true.append(t[keep])
     return np.concatenate(expected), np.concatenate(true)
 
 
@@ -132,30 +142,13 @@ def fit_contrast_stretch(
     ``alpha_d`` weighs the distance against the spread it was stated for. A linear map fit on
     validation only (kind ``"contrast"``); it changes no ranking, only the trade-off with the
     distance term, as ``alpha_d s`` would."""
-    data = Dataset(dataset_dir)
-    rows = data.rows(split)
-    if patches is not None:
-        rows = rows[: patches * len(data.metadata["feet"]["train"])]
-    if not len(rows):
-        raise ValueError(f"{dataset_dir} has no {split!r} rows to fit a stretch on")
     nominal = nominal_cell((planner.patch_cells, planner.patch_cells), "LF", planner.resolution)
     key = f"spread_ratio_{round(radius * 100):d}cm"
-    rule, calibration = planner.cost_rule, planner.calibration
-    planner.cost_rule, planner.calibration = "feasible_expectation", None
-    ratios = []
-    try:
-        for start in range(0, len(rows), 256):
-            x, f, labels = data.gather(rows[start : start + 256])
-            feet = [FootShape(round(float(cp), 6), round(float(cr), 6)) for cp, cr in f]
-            costs = planner.cost_maps(x.astype(np.float32), feet)
-            truth = planner.table.fractional_classes(level_costs(labels))
-            for cost, true in zip(costs, truth, strict=True):
-                measured = map_contrast(
-                    cost, true, nominal, planner.resolution, planner.smoothing, (radius,)
-                )
-                ratios.append(measured[key])
-    finally:
-        planner.cost_rule, planner.calibration = rule, calibration
+    ratios = [
+        map_contrast(cost, true, nominal, planner.resolution, planner.smoothing, (radius,))[key]
+        for costs, truth in _validation_maps(planner, dataset_dir, patches, split)
+        for cost, true in zip(costs, truth, strict=True)
+    ]
     ratios = np.asarray(ratios)
     ratios = ratios[np.isfinite(ratios) & (ratios > 0)]
     if not ratios.size:

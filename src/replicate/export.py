@@ -312,6 +312,8 @@ def onnx_planner(checkpoint: str | Path, **selection) -> CnnPlanner:
     reason. ``selection``: :class:`~replicate.planner.CnnPlanner`'s keywords (``threads`` is the
     runtime's intra-op threads either way)."""
     reference = CnnPlanner.from_checkpoint(checkpoint, backend="eager")
+    if reference.calibration is not None:  # the checkpoint's, as the other backends take it
+        selection.setdefault("calibration", reference.calibration)
     # A bad keyword or value raises here, as on the other backends, not as a fallback.
     CnnPlanner(reference.model, reference.table, patch_cells=reference.patch_cells, **selection)
     path = Path(checkpoint).with_suffix(".onnx")

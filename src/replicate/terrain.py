@@ -130,14 +130,20 @@ WIDE_TILE_KINDS = (*TILE_KINDS, "mixed", "low_steps")
 TERRAIN_FAMILIES = {"paper": TILE_KINDS, "wide": WIDE_TILE_KINDS}
 
 
-def _tile_steps(x, y, rng):
-    """Terraces along a random axis: step heights 0.04-0.25 m, treads 0.3-0.8 m."""
+def _terraces(x, y, rng, treads: tuple[float, float], steps: tuple[float, float], count: int):
+    """Terraces along a random axis (x or y): ``count`` treads of ``treads`` [m], each step up
+    or down by ``steps`` [m]."""
     u = x if rng.random() < 0.5 else y
     u = u - u.min()
-    edges = np.cumsum(rng.uniform(0.3, 0.8, size=8))
-    heights = np.cumsum(rng.uniform(0.04, 0.25, size=8) * rng.choice([-1, 1], size=8))
+    edges = np.cumsum(rng.uniform(*treads, size=count))
+    heights = np.cumsum(rng.uniform(*steps, size=count) * rng.choice([-1, 1], size=count))
     level = np.searchsorted(edges, u)
-    return np.concatenate([[0.0], heights])[np.clip(level, 0, 8)]
+    return np.concatenate([[0.0], heights])[np.clip(level, 0, count)]
+
+
+def _tile_steps(x, y, rng):
+    """Terraces along a random axis: step heights 0.04-0.25 m, treads 0.3-0.8 m."""
+    return _terraces(x, y, rng, (0.3, 0.8), (0.04, 0.25), 8)
 
 
 def _tile_blocks(x, y, rng):
@@ -253,12 +259,7 @@ def _tile_mixed(x, y, rng):
 def _tile_low_steps(x, y, rng):
     """Low terraces along a random axis: step heights 0.01-0.05 m up or down, treads
     0.2-0.6 m (the paper's "steps with various heights" below the steps tile's 4 cm)."""
-    u = x if rng.random() < 0.5 else y
-    u = u - u.min()
-    edges = np.cumsum(rng.uniform(0.2, 0.6, size=12))
-    heights = np.cumsum(rng.uniform(0.01, 0.05, size=12) * rng.choice([-1, 1], size=12))
-    level = np.searchsorted(edges, u)
-    return np.concatenate([[0.0], heights])[np.clip(level, 0, 12)]
+    return _terraces(x, y, rng, (0.2, 0.6), (0.01, 0.05), 12)
 
 
 def _tile_rough(x, y, rng):
