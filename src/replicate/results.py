@@ -348,9 +348,13 @@ def _pitch_roll(row: dict[str, Any]) -> str:
     )
 
 
-def _interval(values: list[float]) -> str:
-    v, lo, hi = values
-    return f"{v:.2f} [{lo:.2f}, {hi:.2f}]" if lo == lo else f"{v:.2f}"
+def _interval(values: list[float | None]) -> str:
+    """``value [low, high]``; "n/a" for an undefined value (NaN, written to JSON as null), the
+    value alone when its interval is undefined."""
+    v, lo, hi = (float("nan") if x is None else float(x) for x in values)
+    if v != v:
+        return "n/a"
+    return f"{v:.2f} [{lo:.2f}, {hi:.2f}]" if lo == lo and hi == hi else f"{v:.2f}"
 
 
 def _contrast(*measures: str) -> Callable[[dict[str, Any]], str]:
