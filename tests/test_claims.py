@@ -33,6 +33,7 @@ def _committed(profile: str) -> dict:
 def test_side_and_phrases():
     assert (side(-2.0, -0.1), side(0.1, 2.0), side(-1.0, 1.0)) == ("below", "above", "zero")
     assert side(float("nan"), float("nan")) == "zero"  # undefined: no claim of a direction
+    assert side(None, None) == "zero"  # NaN as JSON writes it
     assert join([]) == "" and join(["a"]) == "a" and join(["a", "b", "c"]) == "a, b and c"
     phrase = sides_phrase({"ball": "below", "flat": "zero", "soft": "below"}, WORDS)
     assert phrase == (

@@ -48,7 +48,9 @@ def _capital(text: str) -> str:
 
 def side(low: float, high: float) -> str:
     """Where a 95 % interval lies: ``"below"`` zero, ``"above"`` zero, or ``"zero"`` (it holds
-    zero, or is undefined)."""
+    zero, or is undefined: NaN, or None as JSON writes NaN)."""
+    if low is None or high is None:
+        return "zero"
     if high < 0:
         return "below"
     if low > 0:
@@ -424,6 +426,8 @@ def render_safely(render: Callable[[Mapping[str, Any]], str], results: Mapping[s
         return render(results)
     except KeyError as err:
         return f"Not run: the results lack {err}.\n"
+    except (TypeError, ValueError) as err:  # an undefined number where a rule needs one
+        return f"Not written: the results hold an undefined number ({err}).\n"
 
 
 def claims_markers(name: str, source: str) -> tuple[str, str]:
