@@ -107,7 +107,7 @@ def score_network(variant: str, seed: int, out: Path, maps: dict, references: di
     from replicate.foot import get_foot
     from replicate.monotone import MonotoneMap
     from replicate.paths import dataset_dir
-    from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
+    from replicate.planner import CnnPlanner
     from replicate.rebalance import read_classes
     from replicate.shards import Dataset
     from replicate.storage import atomic_write_json
@@ -161,8 +161,6 @@ def score_network(variant: str, seed: int, out: Path, maps: dict, references: di
         },
         "rules": {},
     }
-    oracle = OraclePlanner.from_checkpoint(path)
-    baseline = BaselinePlanner()
     for rule, planner in planners.items():
         result["rules"][rule] = {}
         for where, sets in maps.items():
@@ -171,8 +169,8 @@ def score_network(variant: str, seed: int, out: Path, maps: dict, references: di
                 m, n, legs = sets[foot]
                 compared = compare_on_maps(
                     planner,
-                    oracle,
-                    baseline,
+                    None,  # the oracle and the baseline: their plans are the references
+                    None,
                     m,
                     n,
                     legs,
