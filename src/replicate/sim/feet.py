@@ -58,9 +58,12 @@ __all__ = [
     "foot_urdf_digest",
     "passive_joint_spring",
     "soft_precurve",
+    "sole_links",
     "sole_spheres",
     "spring_stability",
     "tip_sphere",
+    "urdf_joint",
+    "urdf_link",
 ]
 
 FEET = tuple(PRESETS)  # ("ball", "flat", "soft"): the foot registry's presets
@@ -132,7 +135,7 @@ def _box_inertia(mass: float, size: tuple[float, float, float]) -> dict[str, str
     }
 
 
-def _link(
+def urdf_link(
     name: str,
     mass: float,
     box: tuple[float, float, float] | None = None,
@@ -188,7 +191,7 @@ def tip_sphere(along: float) -> tuple[float, float, float]:
     return (along * (SOFT_SEGMENT - SPHERE_RADIUS), 0.0, -SOLE_THICKNESS / 2 + SPHERE_RADIUS)
 
 
-def _joint(
+def urdf_joint(
     name: str,
     parent: str,
     child: str,
@@ -230,22 +233,25 @@ def soft_precurve() -> float:
     return float(np.arctan2(drop, SOFT_SEGMENT))
 
 
-def _sole_links(leg: str, foot: str) -> list[ET.Element]:
-    """Ankle, sole and (soft) segments of one leg, attached to ``<leg>_FOOT``."""
+def sole_links(leg: str, foot: str, *, level: bool = True) -> list[ET.Element]:
+    """Ankle, sole and (soft) segments of one leg, attached to ``<leg>_FOOT``: URDF elements.
+    ``level``: the ankle's origin turned so the sole is level at the standing pose (the walk's
+    robot); ``False``: no turn, the sole level when the FOOT frame is (the grip bench's rig,
+    :mod:`replicate.contact.rig`)."""
     ankle_z = ANKLE_HEIGHT
     sole_z = -CONTACT_OFFSET + SOLE_THICKNESS / 2 - ankle_z  # sole centre in the ankle frame
     elements = [
-        _joint(
+        urdf_joint(
             f"{leg}_ANKLE_PITCH",
             f"{leg}_FOOT",
             f"{leg}_ANKLE",
             (0.0, 0.0, ankle_z),
             "0 1 0",
             SPRINGS["ANKLE_PITCH"].limit,
-            _level_ankle(leg),
+            _level_ankle(leg) if level else (0.0, 0.0, 0.0),
         ),
-        _link(f"{leg}_ANKLE", MASSES["ankle"]),
-        _joint(
+        urdf_link(f"{leg}_ANKLE", MASSES["ankle"]),
+        urdf_joint(
             f"{leg}_ANKLE_ROLL",
             f"{leg}_ANKLE",
             f"{leg}_SOLE",
@@ -256,15 +262,17 @@ def _sole_links(leg: str, foot: str) -> list[ET.Element]:
     ]
     if foot == "flat":
         box = (SOLE_LENGTH, SOLE_WIDTH, SOLE_THICKNESS)
-        return [*elements, _link(f"{leg}_SOLE", MASSES["flat_sole"], box, (0.0, 0.0, sole_z))]
+        return [*elements, urdf_link(f"{leg}_SOLE", MASSES["flat_sole"], box, (0.0, 0.0, sole_z))]
     plate = SOLE_LENGTH - 2 * SOFT_SEGMENT
     elements.append(
-        _link(f"{leg}_SOLE", MASSES["plate"], (plate, SOLE_WIDTH, SOLE_THICKNESS), (0, 0, sole_z))
+        urdf_link(
+            f"{leg}_SOLE", MASSES["plate"], (plate, SOLE_WIDTH, SOLE_THICKNESS), (0, 0, sole_z)
+        )
     )
     half = (SOFT_SEGMENT, SOLE_WIDTH / 2, SOLE_THICKNESS)
     for name, (along, side) in SOFT_HALVES.items():
         elements += [
-            _joint(
+            urdf_joint(
                 f"{leg}_{name}",
                 f"{leg}_SOLE",
                 f"{leg}_{name}",
@@ -273,7 +281,7 @@ def _sole_links(leg: str, foot: str) -> list[ET.Element]:
                 SPRINGS[name].limit,
                 (0.0, along * soft_precurve(), 0.0),
             ),
-            _link(
+            urdf_link(
                 f"{leg}_{name}",
                 MASSES["segment"],
                 half,
@@ -323,14 +331,14 @@ def _variant(source: str, foot: str, mesh_root: Path) -> bytes:
     if links["base"].find("inertial") is None:
         # PyBullet would give an inertia-less base 1 kg and a unit inertia: make it negligible
         # (the base's real mass is in its fixed children, merged into it when loaded).
-        links["base"].append(_link("base", 1e-3, None).find("inertial"))
+        links["base"].append(urdf_link("base", 1e-3, None).find("inertial"))
     if foot != "ball":
         for leg in LEGS:
             foot_link = links[f"{leg}_FOOT"]
             for collision in list(foot_link.findall("collision")):
                 if collision.find("geometry/sphere") is not None:
                     foot_link.remove(collision)
-            root.extend(_sole_links(leg, foot))
+            root.extend(sole_links(leg, foot))
     ET.indent(root)
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
