@@ -63,7 +63,7 @@ __all__ = [
 ENGINES = ("pybullet", "mujoco")
 #: The walk's mean stance load [N]: the mean normal force of a loaded foot (> 30 N, the walk's
 #: touchdown force) over 1.2 m baseline walks, seed 0, on flat ground and on the platform:
-#: 148 N (ball), 151 N (flat), measured on PyBullet's contact forces (docs/grip.md).
+#: 148 N (ball), 151 N (flat), 153-156 N (soft), on PyBullet's contact forces (docs/grip.md).
 STANCE_LOAD_N = 150.0
 #: How far the sole's reference point moves before it counts as slid [m], and how far it turns
 #: before it counts as tipped [rad].
