@@ -62,3 +62,44 @@ def test_overrides_are_typed_and_unknown_keys_rejected():
         get_profile("huge")
     with pytest.raises(ValueError, match="name"):
         get_profile("default", name="paper")
+
+
+def test_the_grip_study_is_the_default_platform_at_three_frictions_with_flat_ground_controls():
+    """Issue 41's 540 platform walks (mu 0.3, 0.4, 0.8 x 3 feet x 3 planners x 20 seeds at
+    alpha_d 35) and 45 flat-ground baseline controls (3 mu x 3 feet x 5 seeds); every walk's
+    configuration carries its mu and terrain, and the key covers the friction."""
+    from replicate.sim.experiment import run_key
+    from replicate.study import study_conditions
+
+    grip = PROFILES["grip"]
+    changed = {f for f in profile_fields() if getattr(grip, f) != getattr(DEFAULT, f)}
+    assert changed == {
+        "name",
+        "platform_seeds",
+        "platform_alpha_d_sweep",
+        "platform_friction_sweep",
+        "platform_ground_seeds",
+        "platform_network",
+    }
+    runs = study_conditions(grip)
+    assert len(runs) == 585 and len({r.stem for r in runs}) == 585
+    assert {r.alpha_d for r in runs} == {None}
+    platform = [r for r in runs if r.terrain == "platform"]
+    ground = [r for r in runs if r.terrain == "flat"]
+    assert len(platform) == 540 and len(ground) == 45
+    assert {r.planner for r in ground} == {"baseline"}
+    mus = {r.friction or grip.platform_friction for r in platform}
+    assert mus == {0.3, 0.4, 0.8}
+    for mu in mus:
+        arm = [r for r in platform if (r.friction or grip.platform_friction) == mu]
+        assert len(arm) == 180
+        assert sum(r.terrain == "flat" and (r.friction or 0.8) == mu for r in ground) == 15
+    low = next(r for r in ground if r.friction == 0.3)
+    assert low.stem.endswith("_mu0.3_flat")
+    config, key = run_key(grip, low, None)
+    assert (config.terrain, config.friction, config.planner) == ("flat", 0.3, "baseline")
+    twin = type(low)(low.foot, low.planner, low.seed, friction=0.4, terrain="flat")
+    assert run_key(grip, twin, None)[1] != key
+    # the default profile has no friction study: notebook 06's conditions are unchanged
+    assert len(study_conditions(DEFAULT)) == len(study_conditions(dataclasses.replace(DEFAULT)))
+    assert all(r.friction is None and r.terrain == "platform" for r in study_conditions(DEFAULT))

@@ -113,3 +113,21 @@ def test_the_alpha_d_sweep_is_parsed_and_bad_values_named():
     for bad in ("fast", "1,-2"):
         with pytest.raises(ValueError, match="platform_alpha_d_sweep"):
             sweep_values(get_profile("smoke", platform_alpha_d_sweep=bad))
+
+
+def test_the_friction_study_is_parsed_and_bad_values_named():
+    from dataclasses import replace
+
+    from replicate.profiles import DEFAULT
+    from replicate.sim.experiment import Condition, friction_conditions, friction_values
+
+    cfg = replace(DEFAULT, platform_friction_sweep="0.3, 0.8,0.4", platform_seeds=2)
+    assert friction_values(cfg) == [0.3, 0.4]  # the primary 0.8 is notebook 06's own runs
+    runs = friction_conditions(cfg)
+    assert len(runs) == 2 * 2 * 9 and {r.friction for r in runs} == {0.3, 0.4}
+    with pytest.raises(ValueError, match="comma-separated"):
+        friction_values(replace(DEFAULT, platform_friction_sweep="0.3,low"))
+    with pytest.raises(ValueError, match="> 0"):
+        friction_values(replace(DEFAULT, platform_friction_sweep="0.3,0"))
+    with pytest.raises(ValueError, match="unknown terrain"):
+        Condition("ball", "baseline", 0, terrain="ice")

@@ -17,6 +17,7 @@ from typing import Any
 
 __all__ = [
     "DEFAULT",
+    "GRIP",
     "PAPER",
     "PROFILES",
     "SMOKE",
@@ -101,6 +102,8 @@ class Profile:
     platform_sweep_seeds: int = 2  # runs per (alpha_d, foot, planner) of the sweep
     platform_network: str = ""  # profile whose trained network a study adopts ("" = this one)
     platform_friction: float = 0.8  # Coulomb mu of the foot-terrain pair (WalkConfig.friction)
+    platform_friction_sweep: str = ""  # the friction study's other mu values (comma-separated)
+    platform_ground_seeds: int = 0  # flat-ground baseline controls per mu and foot (0 = none)
 
     # The alpha_d study (replicate.study, notebook 07)
     study_profile: str = "study"  # the profile whose committed study notebook 07 draws
@@ -151,6 +154,19 @@ STUDY = replace(
     platform_network="default",
     distance_loss=0.01,  # the adopted network's (default's before issue 27 moved it to 0.05)
 )
+#: The grip study (issue 41, ``make grip``, notebook 08): notebook 06's conditions at alpha_d 35
+#: on platform v3 at mu in {0.3, 0.4, 0.8} x 20 seeds (540 walks) plus a flat-ground baseline
+#: control per mu and foot (5 seeds, 45 walks), with the default profile's network; and the
+#: J_e-grip table at its full sample (replicate.contact.grip_table's GRIP_SAMPLE).
+GRIP = replace(
+    DEFAULT,
+    name="grip",
+    platform_seeds=20,
+    platform_alpha_d_sweep="",
+    platform_friction_sweep="0.3,0.4",
+    platform_ground_seeds=5,
+    platform_network="default",
+)
 PAPER = replace(
     DEFAULT,
     name="paper",
@@ -176,7 +192,7 @@ PAPER = replace(
     train_bf16=False,
 )
 
-PROFILES: dict[str, Profile] = {p.name: p for p in (SMOKE, DEFAULT, PAPER, STUDY)}
+PROFILES: dict[str, Profile] = {p.name: p for p in (SMOKE, DEFAULT, PAPER, STUDY, GRIP)}
 
 
 def profile_fields() -> tuple[str, ...]:

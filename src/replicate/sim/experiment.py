@@ -38,6 +38,9 @@ __all__ = [
     "RunFiles",
     "conditions",
     "experiment_metadata",
+    "friction_conditions",
+    "friction_values",
+    "ground_conditions",
     "load_run",
     "run_key",
     "run_platform",
@@ -56,20 +59,40 @@ __all__ = [
 LOG_PERIOD = 0.02
 
 
+#: The terrains a condition walks on: the platform (Sec. VI) and flat ground (a control).
+CONDITION_TERRAINS = ("platform", "flat")
+
+
 @dataclass(frozen=True)
 class Condition:
-    """One run: a foot, a planner, a seed and (for the alpha_d sweep) eq. 2's weight [classes
-    per metre]; ``alpha_d = None`` is the profile's primary value."""
+    """One run: a foot, a planner, a seed, (for the alpha_d sweep) eq. 2's weight [classes
+    per metre], (for the friction study) the foot-terrain pair's Coulomb mu, and the terrain;
+    ``alpha_d = None`` and ``friction = None`` are the profile's primary values
+    (``platform_alpha_d``, ``platform_friction``). The stem names what differs from them:
+    ``ball_cnn_03``, ``ball_cnn_03_ad70``, ``ball_cnn_03_mu0.3``,
+    ``ball_baseline_03_mu0.3_flat``."""
 
     foot: str
     planner: str
     seed: int
     alpha_d: float | None = None
+    friction: float | None = None
+    terrain: str = "platform"
+
+    def __post_init__(self) -> None:
+        if self.terrain not in CONDITION_TERRAINS:
+            raise ValueError(
+                f"unknown terrain {self.terrain!r}; choose one of {CONDITION_TERRAINS}"
+            )
 
     @property
     def stem(self) -> str:
         stem = f"{self.foot}_{self.planner}_{self.seed:02d}"
-        return stem if self.alpha_d is None else f"{stem}_ad{self.alpha_d:g}"
+        if self.alpha_d is not None:
+            stem += f"_ad{self.alpha_d:g}"
+        if self.friction is not None:
+            stem += f"_mu{self.friction:g}"
+        return stem if self.terrain == "platform" else f"{stem}_{self.terrain}"
 
 
 def _split(value: str, allowed: tuple[str, ...], what: str) -> list[str]:
@@ -122,6 +145,44 @@ def sweep_conditions(profile) -> list[Condition]:
     ]
 
 
+def friction_values(profile) -> list[float]:
+    """The friction study's values of mu other than the primary ``platform_friction``."""
+    try:
+        values = [float(v) for v in profile.platform_friction_sweep.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(
+            f"platform_friction_sweep {profile.platform_friction_sweep!r}: comma-separated "
+            "Coulomb coefficients"
+        ) from None
+    if any(not v > 0 for v in values):
+        raise ValueError(f"platform_friction_sweep values must be > 0, got {values}")
+    return [v for v in values if v != profile.platform_friction]
+
+
+def friction_conditions(profile) -> list[Condition]:
+    """The friction study's platform runs (issue 41): every (foot, planner, seed) of
+    :func:`conditions` at each of :func:`friction_values`, at the primary alpha_d."""
+    return [
+        Condition(c.foot, c.planner, c.seed, friction=mu)
+        for mu in friction_values(profile)
+        for c in conditions(profile)
+    ]
+
+
+def ground_conditions(profile) -> list[Condition]:
+    """The friction study's flat-ground controls: the baseline with every foot, on flat ground,
+    at the primary mu and each of :func:`friction_values`, ``platform_ground_seeds`` seeds each
+    (none when it is 0)."""
+    feet = _split(profile.platform_feet, FEET, "feet")
+    frictions = [None, *friction_values(profile)]
+    return [
+        Condition(foot, "baseline", seed, friction=mu, terrain="flat")
+        for mu in frictions
+        for seed in range(profile.platform_ground_seeds)
+        for foot in feet
+    ]
+
+
 def slowest_first(condition: Condition) -> int:
     """Sort key putting the slowest walks first (soft, then flat, then ball feet), so that no
     worker is left alone with a long walk at the end."""
@@ -137,8 +198,9 @@ def terrain_seed(profile, seed: int) -> int:
 
 def walk_config(profile, condition: Condition, checkpoint: Path | None) -> WalkConfig:
     alpha_d = profile.platform_alpha_d if condition.alpha_d is None else condition.alpha_d
+    friction = profile.platform_friction if condition.friction is None else condition.friction
     return WalkConfig(
-        terrain="platform",
+        terrain=condition.terrain,
         terrain_seed=terrain_seed(profile, condition.seed),
         foot=condition.foot,
         planner=condition.planner,
@@ -149,7 +211,7 @@ def walk_config(profile, condition: Condition, checkpoint: Path | None) -> WalkC
         checkpoint=checkpoint,
         log_period=LOG_PERIOD,
         alpha_d=alpha_d,
-        friction=profile.platform_friction,
+        friction=friction,
     )
 
 

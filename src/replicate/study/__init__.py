@@ -49,6 +49,8 @@ from replicate.sim.experiment import (
     Condition,
     RunFiles,
     conditions,
+    friction_conditions,
+    ground_conditions,
     run_key,
     slowest_first,
     stored_summary,
@@ -82,8 +84,16 @@ TIMING_COLUMNS = ("map_ms", "planning_ms", "network_ms")
 
 
 def study_conditions(profile) -> list[Condition]:
-    """The study's runs: notebook 06's primary conditions and its alpha_d sweep's."""
-    return conditions(profile) + sweep_conditions(profile)
+    """The study's runs: notebook 06's primary conditions, its alpha_d sweep's, and the friction
+    study's platform runs and flat-ground controls (:func:`~replicate.sim.experiment.
+    friction_conditions`, :func:`~replicate.sim.experiment.ground_conditions`: none unless the
+    profile has a ``platform_friction_sweep`` or ``platform_ground_seeds``)."""
+    return (
+        conditions(profile)
+        + sweep_conditions(profile)
+        + friction_conditions(profile)
+        + ground_conditions(profile)
+    )
 
 
 def table_path(profile) -> Path:
@@ -250,6 +260,8 @@ def study_row(
         "key": key,
         **summary,
         "alpha_d": float(config.alpha_d),
+        "friction": float(config.friction),
+        "terrain": condition.terrain,
         "terrain_seed": terrain_seed(profile, condition.seed),
         "max_abs_roll_deg_1m": max_abs_within(log, "roll"),
         "max_abs_pitch_deg_1m": max_abs_within(log, "pitch"),
