@@ -9,7 +9,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 PROFILE ?= default
 
-.PHONY: reproduce study test test-avx2 lint bench lab lock clean-venv
+.PHONY: reproduce study grip test test-avx2 lint bench lab lock clean-venv
 
 # The stamp is written only when the install finished: a .venv without it (an install that failed
 # or was interrupted), or whose python is not $(PYTHON_NEEDED), is removed and created again.
@@ -37,6 +37,15 @@ reproduce: $(STAMP)
 study: $(STAMP)
 	$(BIN)/python -m replicate.study --profile study $(if $(ADDRESS),--address $(ADDRESS))
 	$(BIN)/python -m replicate.pipeline --profile study --only 07 --force
+
+## The grip study (issue 41, hours): its 585 walks (mu 0.3, 0.4, 0.8 on platform v3, flat-ground
+## controls) and its J_e-grip survey (300 cells per foot, both engines) on Ray, locally on
+## 127.0.0.1 or on the cluster at ADDRESS=host:port, each resumable and committed under
+## figures/grip/; then notebook 08 draws them into figures/grip/ and README's grip block.
+grip: $(STAMP)
+	$(BIN)/python -m replicate.study --profile grip $(if $(ADDRESS),--address $(ADDRESS))
+	$(BIN)/python -m replicate.contact --profile grip $(if $(ADDRESS),--address $(ADDRESS))
+	$(BIN)/python -m replicate.pipeline --profile grip --only 08 --force
 
 ## ruff, then pytest (includes a smoke-profile papermill run).
 test: $(STAMP) lint

@@ -124,7 +124,9 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
             assert path.read_bytes() == (again / "figures" / "smoke" / path.name).read_bytes()
 
 
-def test_notebooks_02_to_07_smoke_run_build_train_evaluate_walk_and_study(tmp_path, monkeypatch):
+def test_notebooks_02_to_08_smoke_run_build_train_evaluate_walk_study_and_grip(
+    tmp_path, monkeypatch
+):
     root = _copy_project(tmp_path)
     # The kernels capture their processes' output (the platform workers' PyBullet banners), as
     # under `make reproduce`; ipykernel does not when it sees pytest's variable.
@@ -195,6 +197,16 @@ def test_notebooks_02_to_07_smoke_run_build_train_evaluate_walk_and_study(tmp_pa
     assert study["stale"] == 0 and (figures / "alpha_d_study.png").stat().st_size > 10_000
     assert len(list((figures / "study_footholds").glob("*.csv.gz"))) == 9
     assert {(r["foot"], r["planner"]) for r in study["summary"]} == conditions
+    # Notebook 08: the bench's analytic checks, the survey (8 feet x 2 cells x 2 engines x 2 mu)
+    # and the smoke chain's own walks as a tiny grip study (one mu: no friction axis).
+    grip = json.loads((figures / "08_grip.json").read_text())
+    assert grip["checks"]["checks"] == 136 and grip["checks"]["cases"] == 68
+    assert grip["survey"]["benchings"] == 8 * 2 * 2 * 2
+    assert len(grip["survey"]["correlations"]) == 8 * 2 * 2 * 4
+    assert grip["study"]["profile"] == "smoke" and grip["study"]["walks"] == 9
+    assert {d["friction"] for d in grip["study"]["differences"]} == {0.8}
+    assert (figures / "grip_against_je.png").stat().st_size > 10_000
+    assert (figures / "grip_checks.md").read_text().startswith("# The grip bench")
     # results.md reports only keys that results.json holds (01 runs in its own test).
     run_pipeline("smoke", only=["01"], root=root, progress=False)
     merged = json.loads((figures / "results.json").read_text())

@@ -10,7 +10,7 @@ from replicate.profiles import DEFAULT, PROFILES, get_profile, profile_fields
 
 
 def test_profiles_exist_and_are_frozen():
-    assert set(PROFILES) == {"smoke", "default", "paper", "study"}
+    assert set(PROFILES) == {"smoke", "default", "paper", "study", "grip"}
     assert get_profile("default") == DEFAULT
     with pytest.raises(dataclasses.FrozenInstanceError):
         DEFAULT.seed = 3  # type: ignore[misc]
@@ -80,7 +80,14 @@ def test_the_grip_study_is_the_default_platform_at_three_frictions_with_flat_gro
         "platform_friction_sweep",
         "platform_ground_seeds",
         "platform_network",
+        "grip_cells",
+        "grip_patches",
     }
+    assert (grip.grip_cells, grip.grip_frictions, grip.grip_engines) == (
+        300,
+        "0.8,0.4",
+        "pybullet,mujoco",
+    )
     runs = study_conditions(grip)
     assert len(runs) == 585 and len({r.stem for r in runs}) == 585
     assert {r.alpha_d for r in runs} == {None}

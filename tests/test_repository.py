@@ -252,6 +252,9 @@ def test_readme_findings_are_the_committed_results():
         profile: json.loads((ROOT / "figures" / profile / "results.json").read_text())
         for profile in ("default", "study")
     }
+    # The grip study's results exist once `make grip` has run: until then its blocks say so.
+    grip = ROOT / "figures" / "grip" / "results.json"
+    results["grip"] = json.loads(grip.read_text()) if grip.is_file() else {}
     assert stale_readme_blocks(readme, results) == []
     for profile, blocks in CLAIMS.items():
         for name in blocks:

@@ -23,6 +23,7 @@ __all__ = [
     "FEET",
     "claims_markers",
     "join",
+    "render_grip",
     "render_network",
     "render_offline",
     "render_safely",
@@ -419,6 +420,92 @@ def render_study(results: Mapping[str, Any]) -> str:
 _TREND = {"above": "up", "below": "down", "zero": "no trend"}
 
 
+# ----------------------------------------------------------------------------- notebook 08
+_GRIP_WORDS = {
+    "below": "lower",
+    "above": "higher",
+    "zero": "no different",
+}
+
+
+def _defined(low: Any, high: Any) -> bool:
+    return low is not None and high is not None and low == low and high == high
+
+
+def render_grip(results: Mapping[str, Any]) -> str:
+    """What the grip bench and the grip study show: the analytic checks per engine, per engine
+    and mu the feet whose slide ratio falls (rho below zero), rises or shows no relation with
+    J_e, and at each low mu per measure the planners' differences to the baseline. An interval
+    that is undefined (too few cells or runs) is counted, not read as holding zero."""
+    grip = results["08_grip"]
+    checks, survey, study = grip["checks"], grip["survey"], grip["study"]
+    engines = checks["by_engine"]
+    failed = sorted({f"{r['foot']} ({r['case']})" for r in checks["failed"]})
+    text = (
+        "The grip bench passes "
+        + join(f"{v['passed']} of {v['checks']} analytic checks in {k}" for k, v in engines.items())
+        + (f" (failing: {join(failed)})" if failed else "")
+        + f"; the engines agree within 10 % on {checks['cases_agreeing']} of {checks['cases']} "
+        "cases."
+    )
+    rows = [r for r in survey["correlations"] if r["cost"] == "j_e" and r["grip"] == "slide_ratio"]
+    undefined = sum(not _defined(r["rho_low"], r["rho_high"]) for r in rows)
+    text += (
+        f" J_e against the slide ratio ({survey['cells_per_foot']} cells per foot, Spearman's "
+        "rho, 95 % bootstrap interval; the premise predicts rho below zero):"
+    )
+    words = {"below": "falls with J_e", "above": "rises with J_e", "zero": "no relation"}
+    for engine, mu in sorted({(r["engine"], r["mu"]) for r in rows}):
+        sides = {
+            r["foot"]: side(r["rho_low"], r["rho_high"])
+            for r in rows
+            if (r["engine"], r["mu"]) == (engine, mu) and _defined(r["rho_low"], r["rho_high"])
+        }
+        if sides:
+            text += f" {engine} at mu {mu:g}: " + sides_phrase(sides, words, join) + "."
+    if undefined:
+        text += (
+            f" {undefined} of {len(rows)} foot, engine and mu cases have too few cells for an "
+            "interval."
+        )
+    text += f" The grip study: {study['walks']} of {study['walks_planned']} walks committed."
+    differences = study["differences"]
+    measures = {
+        "max_abs_roll_deg": "max |roll|",
+        "step_slip_m": "mean stance slip",
+        "fell_share": "the share that fell",
+    }
+    unknown = 0
+    for mu in sorted({d["friction"] for d in differences if d["friction"] < 0.8}):
+        for measure, name in measures.items():
+            arms = [d for d in differences if d["friction"] == mu and d["measure"] == measure]
+            unknown += sum(not _defined(d["low"], d["high"]) for d in arms)
+            sides = {
+                f"{d['planner']}|{d['foot']}": side(d["low"], d["high"])
+                for d in arms
+                if _defined(d["low"], d["high"])
+            }
+            if not sides:
+                continue
+
+            def describe(keys: Sequence[str]) -> str:
+                return join(
+                    f"{_PLANNER[k.split('|')[0]]} with {k.split('|')[1]} feet" for k in keys
+                )
+
+            text += (
+                f" At mu {mu:g}, {name} against the baseline: "
+                + sides_phrase(sides, _GRIP_WORDS, describe)
+                + "."
+            )
+    if unknown:
+        text += (
+            f" {unknown} planner, foot and measure cases at mu below 0.8 have too few runs for an "
+            "interval."
+        )
+    return text + "\n"
+
+
 def render_safely(render: Callable[[Mapping[str, Any]], str], results: Mapping[str, Any]) -> str:
     """``render(results)``, or a line naming the key the results lack (a notebook's conclusion
     cell and README's block say what did not run instead of failing)."""
@@ -447,4 +534,5 @@ CLAIMS: dict[str, dict[str, Callable[[Mapping[str, Any]], str]]] = {
         "walks": render_walks,
     },
     "study": {"study": render_study},
+    "grip": {"grip": render_grip},
 }

@@ -105,6 +105,14 @@ class Profile:
     platform_friction_sweep: str = ""  # the friction study's other mu values (comma-separated)
     platform_ground_seeds: int = 0  # flat-ground baseline controls per mu and foot (0 = none)
 
+    # The grip bench's J_e survey (replicate.contact.survey, notebook 08)
+    grip_cells: int = 8  # cells per foot, half from test patches, half from platform v3
+    grip_patches: int = 40  # patches of each source the cells are drawn from
+    grip_frictions: str = "0.8,0.4"  # Coulomb mu of the bench (comma-separated)
+    grip_engines: str = "pybullet,mujoco"  # the bench's engines (comma-separated)
+    grip_workers: int = 2  # processes over cells (the results do not depend on it)
+    grip_profile: str = "grip"  # the profile whose committed grip study notebook 08 draws
+
     # The alpha_d study (replicate.study, notebook 07)
     study_profile: str = "study"  # the profile whose committed study notebook 07 draws
 
@@ -142,6 +150,9 @@ SMOKE = replace(
     platform_alpha_d_sweep="70",
     platform_sweep_seeds=1,
     study_profile="smoke",  # notebook 07 draws the smoke chain's own runs: a tiny study
+    grip_cells=2,
+    grip_patches=3,
+    grip_profile="smoke",  # notebook 08 draws the smoke chain's own runs as a tiny grip study
 )
 #: The alpha_d study (replicate.study, ``make study``): notebook 06's conditions at six alpha_d
 #: values x 20 seeds, each seed its own layout, with the default profile's network: 780 walks.
@@ -166,6 +177,8 @@ GRIP = replace(
     platform_friction_sweep="0.3,0.4",
     platform_ground_seeds=5,
     platform_network="default",
+    grip_cells=300,
+    grip_patches=150,
 )
 PAPER = replace(
     DEFAULT,

@@ -15,6 +15,13 @@ from pathlib import Path
 from typing import Any
 
 from replicate.claims import CLAIMS, claims_markers, render_safely
+from replicate.grip_report import (
+    GRIP_PROFILE,
+    GRIP_ROWS,
+    README_GRIP_BEGIN,
+    README_GRIP_END,
+    render_readme_grip,
+)
 from replicate.paper import (
     DATASET,
     FIG6_MAX_COST_SAMPLES,
@@ -639,6 +646,7 @@ ROWS: tuple[Row, ...] = (
         PAPER["stuck"],
         "stuck: under 2 cm of progress in 8 steps",
     ),
+    *(Row(*row) for row in GRIP_ROWS),
 )
 
 
@@ -1167,6 +1175,7 @@ def _stale_note(results: dict[str, Any], key: str) -> str:
 README_BLOCKS: dict[str, tuple[str, str, Callable[[dict[str, Any]], str]]] = {
     README_PROFILE: (README_BEGIN, README_END, render_readme_summary),
     README_STUDY_PROFILE: (README_STUDY_BEGIN, README_STUDY_END, render_readme_study),
+    GRIP_PROFILE: (README_GRIP_BEGIN, README_GRIP_END, render_readme_grip),
 }
 
 

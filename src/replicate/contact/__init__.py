@@ -21,6 +21,7 @@ from replicate.contact.bench import (
     GripResult,
     Ramp,
     grip_margin,
+    grip_margins,
 )
 
 __all__ = [
@@ -36,4 +37,5 @@ __all__ = [
     "GripResult",
     "Ramp",
     "grip_margin",
+    "grip_margins",
 ]

@@ -56,6 +56,7 @@ __all__ = [
     "bench_terrain",
     "footprint_centre",
     "grip_margin",
+    "grip_margins",
     "make_bench",
 ]
 
@@ -349,6 +350,45 @@ def grip_margin(
         mu=float(mu),
         load_n=float(load),
     )
+
+
+def grip_margins(
+    patch: np.ndarray,
+    cells: list[tuple[int, int]],
+    foot: str | FootShape,
+    *,
+    workers: int = 1,
+    **options,
+) -> list[GripResult]:
+    """:func:`grip_margin` of each of ``cells`` of ``patch`` (the same ``options``), in
+    ``workers`` processes (one simulation per cell and engine; the results do not depend on
+    ``workers``), in the order of ``cells``."""
+    cells = [(int(i), int(j)) for i, j in cells]
+    _check(
+        patch,
+        cells[0] if cells else (0, 0),
+        options.get("resolution", 0.02),
+        options.get("mu", 0.8),
+        options.get("load_n") or STANCE_LOAD_N,
+    )
+    if workers <= 1 or len(cells) <= 1:
+        return [grip_margin(patch, cell, foot, **options) for cell in cells]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+    from functools import partial
+
+    from replicate.environ import exit_with_parent, one_thread
+
+    run = partial(grip_margin, patch, foot=foot, **options)
+    with (
+        one_thread(),
+        ProcessPoolExecutor(
+            min(workers, len(cells)),
+            mp_context=mp.get_context("spawn"),
+            initializer=exit_with_parent,
+        ) as pool,
+    ):
+        return list(pool.map(run, cells))
 
 
 def _slides(engine, foot_rig, field_, mu, load, ramp, angles) -> tuple[np.ndarray, float, int]:
