@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from replicate.contact import RAMP, grip_margin
+from replicate.contact import RAMP, grip_margin, grip_margins
 from replicate.contact.bench import POINT_CONTACT, footprint_centre
 from replicate.contact.checks import analytic_checks, engine_agreement, inclined_plane
 from replicate.contact.rig import model_sole_spheres, rig
@@ -134,3 +134,13 @@ def test_bad_input_names_the_problem():
         grip_margin(plane, (20, 20), "hoof")
     with pytest.raises(ValueError, match="2-D"):
         grip_margin(np.zeros(40), (20, 20), "ball")
+
+
+def test_grip_margins_of_many_cells_are_grip_margin_of_each_in_any_worker_count():
+    patch = np.full((40, 40), -0.5)
+    cells = [(20, 20), (18, 22)]
+    one = [grip_margin(patch, c, "flat", directions=(0.0,), tip=False) for c in cells]
+    pooled = grip_margins(patch, cells, "flat", workers=2, directions=(0.0,), tip=False)
+    assert [repr(r) for r in pooled] == [repr(r) for r in one]  # NaN tip: compared as text
+    with pytest.raises(ValueError, match="outside"):
+        grip_margins(patch, [(20, 20), (40, 3)], "flat")

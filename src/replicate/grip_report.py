@@ -101,7 +101,7 @@ GRIP_ROWS: tuple[tuple[str, tuple[str, ...], Callable[..., str], str, str], ...]
         "Grip study (make grip): walks committed",
         ("08_grip.study",),
         _walks,
-        "not run (the paper walks at one friction)",
+        "none (the paper walks at one friction)",
         "mu 0.3, 0.4, 0.8 x 3 feet x 3 planners x 20 seeds + flat-ground controls",
     ),
 )

@@ -364,13 +364,9 @@ def grip_margins(
     ``workers`` processes (one simulation per cell and engine; the results do not depend on
     ``workers``), in the order of ``cells``."""
     cells = [(int(i), int(j)) for i, j in cells]
-    _check(
-        patch,
-        cells[0] if cells else (0, 0),
-        options.get("resolution", 0.02),
-        options.get("mu", 0.8),
-        options.get("load_n") or STANCE_LOAD_N,
-    )
+    load = options.get("load_n") or STANCE_LOAD_N
+    for cell in cells:  # every cell's problem named before any simulation runs
+        _check(patch, cell, options.get("resolution", 0.02), options.get("mu", 0.8), load)
     if workers <= 1 or len(cells) <= 1:
         return [grip_margin(patch, cell, foot, **options) for cell in cells]
     import multiprocessing as mp
