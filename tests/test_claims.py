@@ -115,8 +115,8 @@ def test_a_claim_names_the_key_it_lacks():
 
 def test_a_results_row_of_undefined_numbers_says_so():
     """A share without maps (NaN, JSON's null) renders "n/a", not an error (the smoke chain's)."""
-    from replicate.results import _interval
+    from replicate.results.format import interval_text
 
-    assert _interval([None, None, None]) == "n/a"
-    assert _interval([0.5, None, None]) == "0.50"
-    assert _interval([0.5, 0.1, 0.9]) == "0.50 [0.10, 0.90]"
+    assert interval_text([None, None, None]) == "n/a"
+    assert interval_text([0.5, None, None]) == "0.50"
+    assert interval_text([0.5, 0.1, 0.9]) == "0.50 [0.10, 0.90]"

@@ -151,7 +151,7 @@ def render_readme_grip(results: dict[str, Any]) -> str:
         return "Not run: `make grip` has not written figures/grip/results.json.\n"
     lines = [
         "Generated from [`results.json`](figures/grip/results.json) of the committed grip study "
-        f"by `replicate.grip_report` (`make grip` refreshes it): {_walks(study)}. Each planner "
+        f"by `replicate.results.grip` (`make grip` refreshes it): {_walks(study)}. Each planner "
         "minus the baseline at the same mu, 95 % Welch interval over runs (planner runs vs "
         "baseline runs); negative: less tilt or slip.",
         "",
