@@ -11,7 +11,6 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from replicate.contact import survey
 from replicate.contact.bench import HALF_EXTENT, footprint_centre
 from replicate.contact.survey import (
     SURVEY_FEET,
@@ -191,7 +190,7 @@ def test_slip_given_slope_bootstraps_whole_runs():
     assert row.partial_rho_low < 0 < row.partial_rho_high  # J_e is unrelated here
 
 
-def test_the_survey_resumes_from_its_table_and_benches_only_what_is_missing(tmp_path, monkeypatch):
+def test_the_survey_resumes_from_its_table_and_benches_only_what_is_missing(tmp_path):
     patch = np.full((40, 40), -0.5)
     cells = [
         SurveyCell("flat", "test", 0, 20, 20, 1.0, 0.5),
@@ -207,20 +206,11 @@ def test_the_survey_resumes_from_its_table_and_benches_only_what_is_missing(tmp_
         calls.append(task.key)
         return {**task.cell.__dict__, "engine": task.engine, "mu": task.mu, "slide_ratio": 0.1}
 
-    monkeypatch.setattr(survey, "evaluate_task", fake)
-    both = run_survey(
-        tasks,
-        path,
-        workers=1,
-        progress=False,
-        submit=lambda todo, done: [done(t, fake(t)) for t in todo],
-    )
+    def submit(todo, done) -> None:  # an executor that benches nothing: it only counts
+        for task in todo:
+            done(task, fake(task))
+
+    both = run_survey(tasks, path, progress=False, submit=submit)
     assert calls == [tasks[1].key] and len(both) == 2
-    again = run_survey(
-        tasks,
-        path,
-        workers=1,
-        progress=False,
-        submit=lambda todo, done: [done(t, fake(t)) for t in todo],
-    )
+    again = run_survey(tasks, path, progress=False, submit=submit)
     assert calls == [tasks[1].key] and again.equals(both)

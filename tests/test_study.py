@@ -369,6 +369,31 @@ def test_the_committed_study_is_current_or_drawn_as_stale_and_within_its_size():
     assert size < 20_000_000
 
 
+def test_the_committed_grip_study_holds_each_walk_once_within_25_mb():
+    """``figures/grip/`` (issue 41, ``make grip``): each committed walk once, with its footholds
+    table, keyed by its condition (current, or stale rows kept until their rerun), and what is
+    committed of the folder, network included, under 25 MB."""
+    from replicate.paths import project_root
+
+    profile = get_profile("grip")
+    folder = project_root() / "figures" / "grip"
+    if not (folder / "study_runs.csv").is_file():
+        pytest.skip("no committed grip study yet: `make grip` writes it")
+    study = collect_study(profile, adopt=False, record=False)
+    table = read_table(folder / "study_runs.csv")
+    assert table["stem"].is_unique and len(table) == len(study.rows) + len(study.stale_rows)
+    assert set(table["stem"]) <= {c.stem for c in study_conditions(profile)}
+    footholds = sorted((folder / "study_footholds").glob("*.csv.gz"))
+    assert sorted(p.name.removesuffix(".csv.gz") for p in footholds) == sorted(table["stem"])
+    assert set(table["friction"]) <= {0.3, 0.4, 0.8} and set(table["terrain"]) <= {
+        "platform",
+        "flat",
+    }
+    # best.onnx is built beside the network by the CNN planner (git-ignored, not committed)
+    size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file() and p.suffix != ".onnx")
+    assert size < 25_000_000
+
+
 def test_a_runs_key_does_not_depend_on_where_the_robot_model_is_installed(tmp_path, monkeypatch):
     """The committed study resumes on another machine: the key holds the URDF variant's digest
     with its meshes under a placeholder root, not the install's absolute paths (which the cached

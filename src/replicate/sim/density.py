@@ -10,11 +10,11 @@ A nominal *meets a feature* when, for at least one foot, its cost is at least on
 flat ground (or infeasible): there a planner that knows the foot has a reason to move it.
 
 The nominal footholds are those of :mod:`replicate.sim.gait`'s crawl on the reference: each leg's
-standing foot position (:func:`replicate.sim.walk.spawn_feet`) plus one step length per step, and
-each leg's hip where the base stands when it plans (half a step behind the nominal, as after the
-base's shift). The planner's 40 x 40 hip-centred map is sampled from the heightfield itself
-(bilinear, as PyBullet's triangles; no map noise or occlusion), heights relative to the hip at
-the standing hip height above the patch's median ground.
+standing foot position (:func:`replicate.sim.walk_checks.spawn_feet`) plus one step length per
+step, and each leg's hip where the base stands when it plans (half a step behind the nominal, as
+after the base's shift). The planner's 40 x 40 hip-centred map is sampled from the heightfield
+itself (bilinear, as PyBullet's triangles; no map noise or occlusion), heights relative to the
+hip at the standing hip height above the patch's median ground.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from replicate.kinematics import LEGS, leg_kinematics, standing_pose
 from replicate.labels import LabelSpec
 from replicate.maps import grid, mirror_map, position_cell
 from replicate.rebalance import ClassTable, default_class_table
+from replicate.sim.walk_checks import spawn_feet
 from replicate.sim.world import Heightfield, measured_section
 
 __all__ = [
@@ -84,8 +85,6 @@ def crawl_nominals(
         One row per nominal: ``leg``, ``step`` (k), ``x``, ``y`` [m] (world) and the hip's
         ``hip_x``, ``hip_y`` [m] when it is planned.
     """
-    from replicate.sim.walk import spawn_feet
-
     start_xy = np.asarray(start, dtype=float)
     feet = spawn_feet(start_xy, 0.0)[:, :2]  # (4, 2) standing foot positions
     hips = np.stack([leg_kinematics(leg).hip[:2] for leg in LEGS])  # (4, 2) base frame

@@ -115,18 +115,24 @@ def conditions(profile) -> list[Condition]:
     ]
 
 
+def _numbers(profile, name: str, what: str, positive: bool) -> list[float]:
+    """The comma-separated numbers of profile field ``name`` other than its primary value (the
+    field without ``_sweep``): ``ValueError`` naming the field for a non-number, or for one
+    below 0 (``positive``: not above 0)."""
+    text = getattr(profile, name)
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"{name} {text!r}: comma-separated {what}") from None
+    if any(not (v > 0 if positive else v >= 0) for v in values):
+        raise ValueError(f"{name} values must be {'> 0' if positive else '>= 0'}, got {values}")
+    primary = getattr(profile, name.removesuffix("_sweep"))
+    return [v for v in values if v != primary]
+
+
 def sweep_values(profile) -> list[float]:
     """The alpha_d sweep's values other than the primary one [classes per metre]."""
-    try:
-        values = [float(v) for v in profile.platform_alpha_d_sweep.split(",") if v.strip()]
-    except ValueError:
-        raise ValueError(
-            f"platform_alpha_d_sweep {profile.platform_alpha_d_sweep!r}: comma-separated "
-            "numbers [classes per metre]"
-        ) from None
-    if any(not v >= 0 for v in values):
-        raise ValueError(f"platform_alpha_d_sweep values must be >= 0, got {values}")
-    return [v for v in values if v != profile.platform_alpha_d]
+    return _numbers(profile, "platform_alpha_d_sweep", "numbers [classes per metre]", False)
 
 
 def sweep_conditions(profile) -> list[Condition]:
@@ -147,16 +153,7 @@ def sweep_conditions(profile) -> list[Condition]:
 
 def friction_values(profile) -> list[float]:
     """The friction study's values of mu other than the primary ``platform_friction``."""
-    try:
-        values = [float(v) for v in profile.platform_friction_sweep.split(",") if v.strip()]
-    except ValueError:
-        raise ValueError(
-            f"platform_friction_sweep {profile.platform_friction_sweep!r}: comma-separated "
-            "Coulomb coefficients"
-        ) from None
-    if any(not v > 0 for v in values):
-        raise ValueError(f"platform_friction_sweep values must be > 0, got {values}")
-    return [v for v in values if v != profile.platform_friction]
+    return _numbers(profile, "platform_friction_sweep", "Coulomb coefficients", True)
 
 
 def friction_conditions(profile) -> list[Condition]:

@@ -48,10 +48,7 @@ FootholdChoice` (:func:`check_choice`).
 from __future__ import annotations
 
 import math
-import operator
 import time
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -62,33 +59,74 @@ from scipy.ndimage import maximum_filter
 
 from replicate.cost import ALPHA_D, NoFeasibleFoothold
 from replicate.foot import get_foot
-from replicate.kinematics.model import LEGS, inverse_legs, leg_kinematics, standing_pose
+from replicate.kinematics.model import LEGS, inverse_legs, standing_pose
 from replicate.kinematics.workspace import workspace_margin
 from replicate.maps import position_cell, position_cells
 from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
 from replicate.sim import causes, gait, steps
-from replicate.sim.feet import CONTACT_OFFSET, FEET, SOLE_LENGTH
+from replicate.sim.feet import CONTACT_OFFSET
 from replicate.sim.mapping import ElevationMap, ElevationMapper, Patch
-from replicate.sim.metrics import max_abs_deg, smoothed_over_distance, walk_digest
-from replicate.sim.robot import FRICTION, SPAWN_HEIGHT, Robot
-from replicate.sim.world import Heightfield, as_heightfield, load_terrain
+from replicate.sim.metrics import max_abs_deg, smoothed_over_distance
+from replicate.sim.robot import SPAWN_HEIGHT, Robot
+from replicate.sim.termination import stall_cause, stall_reason
+from replicate.sim.walk_checks import check_choice, check_spawn, spawn_feet, standing_feet
+from replicate.sim.walk_config import (
+    BODY_CHECK_EVERY,
+    CHECK_EVERY,
+    CONTROL_EVERY,
+    DESCENT,
+    FALL_HEIGHT,
+    FALL_TILT,
+    LIFTED,
+    LOAD_RAMP,
+    MIN_SHIFT,
+    PLAN_SCAN,
+    PLANNERS,
+    REPLAN_DISTANCE,
+    REPLAN_TILT,
+    SETTLE_TIME,
+    SHANK_HEIGHT,
+    SIMULATION_VERSION,
+    SLIP_COLUMNS,
+    SOLVER_ITERATIONS,
+    START_SCAN,
+    STUCK_PROGRESS,
+    STUCK_STEPS,
+    SWING_FEEDBACK,
+    SWING_LEAD_LIMIT,
+    TILT_GAIN,
+    TILT_INTEGRAL_GAIN,
+    TILT_INTEGRAL_LIMIT,
+    TILT_LIMIT,
+    TIME_STEP,
+    TOUCHDOWN_FORCE,
+    WalkConfig,
+)
+from replicate.sim.walk_result import WalkResult
+from replicate.sim.world import as_heightfield, load_terrain
 
 __all__ = [
     "BODY_CHECK_EVERY",
     "CHECK_EVERY",
     "CONTROL_EVERY",
+    "DESCENT",
     "FALL_HEIGHT",
     "FALL_TILT",
+    "LIFTED",
     "LOAD_RAMP",
     "MIN_SHIFT",
     "PLANNERS",
     "PLAN_SCAN",
+    "REPLAN_DISTANCE",
+    "REPLAN_TILT",
     "SETTLE_TIME",
     "SHANK_HEIGHT",
     "SIMULATION_VERSION",
     "SLIP_COLUMNS",
     "SOLVER_ITERATIONS",
     "START_SCAN",
+    "STUCK_PROGRESS",
+    "STUCK_STEPS",
     "SWING_FEEDBACK",
     "SWING_LEAD_LIMIT",
     "TILT_GAIN",
@@ -108,309 +146,6 @@ __all__ = [
     "stall_reason",
     "standing_feet",
 ]
-
-PLANNERS = ("cnn", "oracle", "baseline")
-#: A walk's slips table: when each loaded stance ended [s], its leg, its slip [m], how long it
-#: was loaded [s] and the footholds row it began at (-1: the standing start).
-SLIP_COLUMNS = ("t", "leg", "slip_m", "duration_s", "row")
-#: Bump when the controller's behaviour changes: stored platform runs are keyed by it.
-SIMULATION_VERSION = 7
-TIME_STEP = 2e-3  # [s]
-CONTROL_EVERY = 2  # physics steps per control update (250 Hz); the joint impedance every step
-BODY_CHECK_EVERY = 10  # physics steps between checks for a body on the ground (50 Hz)
-CHECK_EVERY = BODY_CHECK_EVERY // CONTROL_EVERY  # control updates between those checks
-START_SCAN = (1.0, 0.8)  # [m] half-size of the start area mapped before the robot stands in it
-#: [m] half-size of the window scanned before each plan: the swing leg's 40 x 40 patch (0.4 m
-#: from its hip) and a cell more, 1,764 rays (a 1.5 x 1.4 m window around the base took 5,400
-#: and 8 % of a walk's wall time)
-PLAN_SCAN = (0.42, 0.42)
-REPLAN_DISTANCE, REPLAN_TILT = 0.03, math.radians(3.0)  # [m], [rad]: the re-planning rule
-LOAD_RAMP = 0.3  # share of a shift over which a leg's load fades in or out
-LIFTED, DESCENT = 0.3, 0.7  # swing phases: lift done, descent begins (gait.swing_point)
-SHANK_HEIGHT = 0.05  # [m] a swing contact this far above the FOOT frame is the shank's
-SOLVER_ITERATIONS = 10
-#: Task-space feedback on the swing foot's horizontal error: the IK target leads the path by
-#: this multiple of the measured error, dividing the joint impedance's steady lag (the HAA's
-#: 0.5 cm inwards) by 1 + the gain.
-SWING_FEEDBACK = 1.0
-SWING_LEAD_LIMIT = 0.02  # [m] the largest lead (a swing's lag is under 2 cm; a blocked foot's not)
-#: Base roll/pitch feedback (:meth:`_Walker._tilt_corrected`): proportional gain, integral gain
-#: [1/s] and the integral's clamp [rad s] (at most 1.7 deg of correction from the integral).
-#: Chosen by measurement on 1 m flat walks (soft feet, 2 seeds, both planners): max raw tilt
-#: without feedback 1.5-1.9 deg; 1/5: 1.2-1.5; 1.5/10: 1.3-1.5; 2/10: about the same; 3/20
-#: oscillates (slip 2.5-5 cm).
-TILT_GAIN = 1.5
-TILT_INTEGRAL_GAIN = 10.0
-TILT_INTEGRAL_LIMIT = 0.003
-#: [rad] the largest correction, the re-planning rule's tilt: a foot caught on an obstacle
-#: tilts the base far more, and the feedback must not turn that into a push over.
-TILT_LIMIT = REPLAN_TILT
-SETTLE_TIME = 0.5  # [s] standing before the walk
-TOUCHDOWN_FORCE = 30.0  # [N] normal force that ends a swing
-FALL_TILT = math.radians(35.0)
-FALL_HEIGHT = 0.25  # [m] base above the terrain under it
-STUCK_STEPS, STUCK_PROGRESS = 8, 0.02
-MIN_SHIFT = 0.3  # [s] shortest base shift (shorter ones make the robot hop)
-
-
-@dataclass(frozen=True)
-class WalkConfig:
-    """A walk's parameters. ``terrain``: ``"platform"``, ``"flat"``, a
-    :class:`~replicate.sim.world.Heightfield` or an array (axis 0 = x, metres; give
-    ``resolution``). ``planner``: ``"cnn"``, ``"oracle"``, ``"baseline"`` or any object with the
-    planners' ``plan(elevation, nominal, foot, leg)``."""
-
-    terrain: Any = "platform"
-    resolution: float | None = None
-    foot: str = "ball"
-    planner: Any = "oracle"
-    distance: float = 3.0  # [m] along +x
-    seed: int = 0  # start offset and map noise
-    gui: bool = False
-    terrain_seed: int = 0  # the platform's layout (the same for every run of an experiment)
-    speed: float = 0.05  # [m/s] reference speed: sets the gait's timing
-    step_length: float = 0.16  # [m] default step length
-    swing_duration: float = 0.4  # [s]
-    clearance: float = 0.08  # [m] swing apex above the terrain under the path
-    # [m] Gaussian height noise of the ray-cast map: a RealSense D435's depth RMS at 0.5 m
-    # (docs/deviations.md row 26); 4 mm until issue 25
-    map_noise: float = 0.001
-    map_dropout: float = 0.02  # fraction of missing map cells
-    start_jitter: float = 0.03  # [m] the seed moves the start by up to this in x and y
-    max_time: float | None = None  # [s] simulated; default 4 x distance / speed + 20 s
-    # best.pt for "cnn"; for every planner the calibration of the oracle and of the per-step
-    # measures' yardstick (replicate.sim.steps); the default label spec and class table if None
-    checkpoint: str | Path | None = None
-    log_period: float = 0.01  # [s]
-    alpha_d: float = ALPHA_D  # [classes per metre] eq. 2's weight for "cnn" and "oracle"
-    # Coulomb friction of the foot-terrain pair: set on the feet's links, the terrain's is 1.0
-    # and Bullet multiplies the two (replicate.sim.robot.Robot)
-    friction: float = FRICTION
-
-    def __post_init__(self) -> None:
-        if self.foot not in FEET:
-            raise ValueError(f"unknown foot {self.foot!r}; the simulation has {FEET}")
-        if isinstance(self.planner, str) and self.planner not in PLANNERS:
-            raise ValueError(f"unknown planner {self.planner!r}; choose one of {PLANNERS}")
-        if isinstance(self.planner, str) and self.planner == "cnn" and self.checkpoint is None:
-            raise ValueError("the cnn planner needs a checkpoint (a trained best.pt)")
-        positive = (
-            "distance",
-            "speed",
-            "step_length",
-            "swing_duration",
-            "log_period",
-            "clearance",
-            "friction",
-        )
-        for name in positive:
-            if not _number(getattr(self, name)) > 0:
-                raise ValueError(f"{name} must be a positive number, got {getattr(self, name)!r}")
-        for name in ("resolution", "max_time"):  # None: the default
-            value = getattr(self, name)
-            if value is not None and not _number(value) > 0:
-                raise ValueError(f"{name} must be a positive number or None, got {value!r}")
-        for name in ("map_noise", "start_jitter", "alpha_d"):
-            if not _number(getattr(self, name)) >= 0:
-                raise ValueError(f"{name} must be a number >= 0, got {getattr(self, name)!r}")
-        if not 0 <= _number(self.map_dropout) < 1:
-            raise ValueError(f"map_dropout must be a fraction in [0, 1), got {self.map_dropout!r}")
-        for name in ("seed", "terrain_seed"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
-        if self.step_length > 0.3:
-            raise ValueError(f"step_length {self.step_length} m is beyond a crawl's reach (<= 0.3)")
-
-    @property
-    def time_limit(self) -> float:
-        return self.max_time or 4.0 * self.distance / self.speed + 20.0
-
-    def describe(self) -> dict[str, Any]:
-        """JSON-able parameters (terrain arrays and planner objects by name)."""
-        out = asdict(self)
-        if not isinstance(self.terrain, str):
-            out["terrain"] = type(self.terrain).__name__
-        if not isinstance(self.planner, str):
-            out["planner"] = type(self.planner).__name__
-        out["checkpoint"] = None if self.checkpoint is None else str(self.checkpoint)
-        return out
-
-
-def _number(value: Any) -> float:
-    """``value`` as a float, NaN when it is not a finite real number (so every check fails)."""
-    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
-    return float(value) if ok and math.isfinite(value) else math.nan
-
-
-def standing_feet() -> np.ndarray:
-    """FOOT frames ``(4, 3)`` in the base frame at the SRDF standing pose [m] (``LEGS`` order):
-    the nominal stance."""
-    return np.stack([leg_kinematics(leg).forward(standing_pose(leg)[None])[0] for leg in LEGS])
-
-
-def spawn_feet(start: np.ndarray, ground: float) -> np.ndarray:
-    """World positions ``(4, 3)`` of the soles' lowest points in the spawn pose (standing joint
-    angles, heading +x, base ``SPAWN_HEIGHT`` above ``ground``) [m]."""
-    local = standing_feet()
-    base = np.array([start[0], start[1], ground + SPAWN_HEIGHT])
-    return base + local - np.array([0.0, 0.0, CONTACT_OFFSET])
-
-
-def check_spawn(field: Heightfield, start: np.ndarray) -> None:
-    """``ValueError`` when the terrain cuts into the robot's spawn pose.
-
-    The robot is spawned with its base ``SPAWN_HEIGHT`` above the terrain at ``start`` and its
-    soles a few millimetres above it; nowhere under the robot (the rectangle around the four
-    feet, widened by half a sole's length) may the terrain rise above the lowest sole. Otherwise
-    PyBullet would start with the terrain inside a foot or the body and the walk end as a "fall".
-    """
-    start = np.asarray(start, dtype=float)
-    ground = float(field.height_at(start[0], start[1]))
-    soles = spawn_feet(start, ground)
-    low = soles[:, :2].min(axis=0) - SOLE_LENGTH / 2
-    high = soles[:, :2].max(axis=0) + SOLE_LENGTH / 2
-    n = np.ceil((high - low) / (field.resolution / 2)).astype(int) + 1
-    x, y = np.meshgrid(np.linspace(low[0], high[0], n[0]), np.linspace(low[1], high[1], n[1]))
-    heights = field.height_at(x, y)
-    k = np.unravel_index(np.argmax(heights), heights.shape)
-    top, limit = float(heights[k]), float(soles[:, 2].min())
-    if top > limit + 1e-9:
-        raise ValueError(
-            f"the terrain cuts into the robot's spawn pose: it rises to {top:.3f} m at (x, y) = "
-            f"({x[k]:.3f}, {y[k]:.3f}) m under the robot, {top - limit:.3f} m above the spawned "
-            f"soles ({limit:.3f} m: the terrain at the start ({start[0]:.3f}, {start[1]:.3f}) m, "
-            f"{ground:.3f} m, + the base's spawn height {SPAWN_HEIGHT} m - the legs' standing "
-            f"height); the ground under the robot's start (x in [{low[0]:.2f}, {high[0]:.2f}], "
-            f"y in [{low[1]:.2f}, {high[1]:.2f}] m) must not rise above the terrain at the start "
-            f"(a user array puts the start 0.7 m from its low-x edge)"
-        )
-
-
-def check_choice(choice: Any, elevation: np.ndarray, resolution: float, planner: Any) -> None:
-    """``ValueError`` naming the planner and the problem when its answer is not a foothold on
-    the map: an index outside it, a position not finite or off the map (a NaN height only on a
-    missing cell, as the built-in planners' fallback gives)."""
-    bad = f"the planner {type(planner).__name__} returned an invalid foothold"
-    index, position = getattr(choice, "index", None), getattr(choice, "position", None)
-    if index is None or position is None:
-        raise ValueError(f"{bad}: {choice!r} is not a FootholdChoice (no index or position)")
-    try:
-        i, j = (operator.index(v) for v in index)
-    except (TypeError, ValueError):
-        raise ValueError(f"{bad}: index {index!r} is not a pair of integer cells") from None
-    sx, sy = elevation.shape
-    if not (0 <= i < sx and 0 <= j < sy):
-        raise ValueError(f"{bad}: index {(i, j)} lies outside the {sx} x {sy} map")
-    try:
-        x, y, z = (float(v) for v in position)
-    except (TypeError, ValueError):
-        raise ValueError(f"{bad}: position {position!r} is not (x, y, z) in metres") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"{bad}: position {position!r} is not finite")
-    if not math.isfinite(z) and not (math.isnan(z) and math.isnan(elevation[i, j])):
-        raise ValueError(
-            f"{bad}: position {position!r} has a non-finite height on a mapped cell {(i, j)}"
-        )
-    half_x, half_y = sx * resolution / 2, sy * resolution / 2
-    if abs(x) > half_x + 1e-9 or abs(y) > half_y + 1e-9:
-        raise ValueError(
-            f"{bad}: position ({x:.3f}, {y:.3f}) m lies outside the map (|x| <= {half_x:.3f}, "
-            f"|y| <= {half_y:.3f} m around the hip)"
-        )
-
-
-@dataclass
-class WalkResult:
-    """What a walk measured. ``log``: one row per ``log_period`` (time, base pose, travelled
-    distance, phase, swing leg); ``footholds``: one row per step; ``slips``: one per stance."""
-
-    config: WalkConfig
-    travelled_m: float
-    fell: bool
-    stuck: bool
-    stop_reason: str
-    stop_cause: str  # a fall's or a stall's cause (replicate.sim.causes.CAUSES), "" otherwise
-    stop_detail: str  # its first event, in words
-    max_abs_roll_deg: float  # after a 0.1 m moving average over travelled distance (metrics)
-    max_abs_pitch_deg: float
-    max_abs_roll_deg_raw: float
-    max_abs_pitch_deg_raw: float
-    mean_speed_mps: float
-    sim_time_s: float
-    wall_time_s: float
-    planning_ms: list[float]
-    log: pd.DataFrame
-    footholds: pd.DataFrame
-    slips: pd.DataFrame
-    stances: pd.DataFrame  # one row per base shift (steps.STANCE_COLUMNS)
-    heightfield: Heightfield = field(repr=False)
-    swing_collisions: int = 0  # swings that touched the terrain before their descent
-    ik_failures: int = 0  # control ticks x legs whose target had no IK solution
-    replans: int = 0  # times the base plan restarted from the measured pose
-    joint_tracking_rms_deg: float = 0.0  # actuated joints' q* - q over the physics steps
-    joint_tracking_max_deg: float = 0.0
-
-    events: tuple = ()  # replicate.sim.causes.Event of the walk, in time order
-
-    def events_of(self, cause: str) -> int:
-        """How many (step, leg) had an event of ``cause`` (:mod:`~replicate.sim.causes`)."""
-        return sum(e.cause == cause for e in self.events)
-
-    @property
-    def real_time_factor(self) -> float:
-        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.nan
-
-    @property
-    def max_slip_m(self) -> float:
-        return float(self.slips["slip_m"].max()) if len(self.slips) else 0.0
-
-    def summary(self) -> dict[str, Any]:
-        """The run as one JSON-able row (notebook 06's ``platform.runs``)."""
-        return {
-            "foot": self.config.foot,
-            "planner": self.config.describe()["planner"],
-            "seed": self.config.seed,
-            "alpha_d": self.config.alpha_d,
-            "max_abs_roll_deg": self.max_abs_roll_deg,
-            "max_abs_pitch_deg": self.max_abs_pitch_deg,
-            "max_abs_roll_deg_raw": self.max_abs_roll_deg_raw,
-            "max_abs_pitch_deg_raw": self.max_abs_pitch_deg_raw,
-            "mean_speed_mps": self.mean_speed_mps,
-            "travelled_m": self.travelled_m,
-            "fell": self.fell,
-            "stuck": self.stuck,
-            "stop_reason": self.stop_reason,
-            "stop_cause": self.stop_cause,
-            "stop_detail": self.stop_detail,
-            "steps": len(self.footholds),
-            "max_slip_m": self.max_slip_m,
-            "mean_slip_m": float(self.slips["slip_m"].mean()) if len(self.slips) else 0.0,
-            "planning_ms_median": float(np.median(self.planning_ms)) if self.planning_ms else None,
-            # the plan's network, and the ray casts and patch before it (footholds' columns)
-            "network_ms_median": _column_median(self.footholds, "network_ms"),
-            "map_ms_median": _column_median(self.footholds, "map_ms"),
-            "swing_collisions": self.swing_collisions,
-            "ik_failures": self.ik_failures,
-            **{f"events_{c}": self.events_of(c) for c in causes.CAUSES[:-1]},
-            "walk_digest": walk_digest(self.footholds),
-            "median_tracking_m": _column_median(self.footholds, "tracking_m"),
-            "replans": self.replans,
-            "joint_tracking_rms_deg": self.joint_tracking_rms_deg,
-            "joint_tracking_max_deg": self.joint_tracking_max_deg,
-            "min_nominal_margin_m": (
-                float(self.footholds["nominal_margin_m"].min()) if len(self.footholds) else None
-            ),
-            "sim_time_s": self.sim_time_s,
-            "wall_time_s": self.wall_time_s,
-            "real_time_factor": self.real_time_factor,
-        }
-
-
-def _column_median(table: pd.DataFrame, column: str) -> float | None:
-    """The median of a column's finite values; ``None`` when it has none."""
-    values = table[column].dropna() if column in table else ()
-    return float(np.median(values)) if len(values) else None
 
 
 def make_planner(name: str, checkpoint: str | Path | None, alpha_d: float = ALPHA_D):
@@ -1204,25 +939,6 @@ def _unwrap_rpy(rpy: np.ndarray, heading: float) -> np.ndarray:
     out = np.array(rpy, dtype=float)
     out[2] = heading + (out[2] - heading + math.pi) % (2 * math.pi) - math.pi
     return out
-
-
-def stall_cause(collided: Sequence[bool]) -> str:
-    """What a stall is put down to: swing collisions when at least half of the last
-    ``STUCK_STEPS`` swings (``collided``) hit something before their descent, else the
-    planner's footholds."""
-    hits = int(sum(collided[-STUCK_STEPS:]))
-    if 2 * hits >= STUCK_STEPS:
-        return f"swing collisions in {hits} of the last {STUCK_STEPS} swings"
-    return "the planner's footholds"
-
-
-def stall_reason(progress: Sequence[float], collided: Sequence[bool]) -> str | None:
-    """The stuck rule: less than ``STUCK_PROGRESS`` of base progress [m] over the last
-    ``STUCK_STEPS`` steps (``progress``: the base's travel after each step) is a stall, put down
-    to :func:`stall_cause`; ``None``: no stall."""
-    if len(progress) <= STUCK_STEPS or progress[-1] - progress[-1 - STUCK_STEPS] >= STUCK_PROGRESS:
-        return None
-    return f"stuck: less than {STUCK_PROGRESS} m in {STUCK_STEPS} steps ({stall_cause(collided)})"
 
 
 def _terrain_max(patch: Patch, start: np.ndarray, end: np.ndarray) -> float:
