@@ -120,3 +120,12 @@ def test_a_results_row_of_undefined_numbers_says_so():
     assert interval_text([None, None, None]) == "n/a"
     assert interval_text([0.5, None, None]) == "0.50"
     assert interval_text([0.5, 0.1, 0.9]) == "0.50 [0.10, 0.90]"
+
+
+def test_a_study_without_trends_or_high_alpha_d_arms_says_so():
+    """The smoke chain's tiny study: no slope and no arm at alpha_d 35 or above renders "not
+    measured", not an empty clause or a claim about no arms."""
+    study = {"trend_per_doubling": [], "walks": 9, "walks_planned": 9, "summary": []}
+    text = render_study({"07_alpha_d_study": {"study": study}})
+    assert "changes: not measured (no slope)" in text and "From alpha_d 35 up" not in text
+    assert ": ." not in text

@@ -1,0 +1,53 @@
+"""Findings written by the results (issue 40): each sentence of README that states a finding about
+a number is a template here, with the rule that picks its wording from ``results.json``.
+
+A rerun on either CPU of the machine kind rewrites the numbers and, through these rules, the
+words: an interval above zero says "higher", below "lower", across zero "no different"; a share
+against its threshold says "most" or "fewer than half". Each block is rendered between markers
+in README (:data:`CLAIMS`, ``<!-- claims:<name>:begin ... -->``), like the results tables, by
+:func:`replicate.results.write_results_md`; the repository test checks that every block is the
+render of the committed results.
+
+The rules never read prose: they read the same keys the results tables do (notebook 05's
+offline comparison and regret, notebook 06's per-step, whole-run and foothold tables, notebook
+07's trends and outcomes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from replicate.claims.grip import render_grip
+from replicate.claims.network import render_network, render_offline
+from replicate.claims.study import render_study
+from replicate.claims.walks import render_walks
+from replicate.claims.words import FEET, claims_markers, join, render_safely, side, sides_phrase
+
+__all__ = [
+    "CLAIMS",
+    "FEET",
+    "claims_markers",
+    "join",
+    "render_grip",
+    "render_network",
+    "render_offline",
+    "render_safely",
+    "render_study",
+    "render_walks",
+    "side",
+    "sides_phrase",
+]
+
+
+#: profile -> claim blocks: name -> render(results). The ``default`` profile's from
+#: ``figures/default/results.json``, the ``study`` profile's from ``figures/study/``.
+CLAIMS: dict[str, dict[str, Callable[[Mapping[str, Any]], str]]] = {
+    "default": {
+        "network": render_network,
+        "offline": render_offline,
+        "walks": render_walks,
+    },
+    "study": {"study": render_study},
+    "grip": {"grip": render_grip},
+}
