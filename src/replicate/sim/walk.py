@@ -53,7 +53,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 import pybullet as pb
 from scipy.ndimage import maximum_filter
 
@@ -63,10 +62,9 @@ from replicate.kinematics.model import LEGS, inverse_legs, standing_pose
 from replicate.kinematics.workspace import workspace_margin
 from replicate.maps import position_cell, position_cells
 from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
-from replicate.sim import causes, gait, steps
+from replicate.sim import causes, gait
 from replicate.sim.feet import CONTACT_OFFSET
 from replicate.sim.mapping import ElevationMap, ElevationMapper, Patch
-from replicate.sim.metrics import max_abs_deg, smoothed_over_distance
 from replicate.sim.robot import SPAWN_HEIGHT, Robot
 from replicate.sim.termination import stall_cause, stall_reason
 from replicate.sim.walk_checks import check_choice, check_spawn, spawn_feet, standing_feet
@@ -102,7 +100,7 @@ from replicate.sim.walk_config import (
     TOUCHDOWN_FORCE,
     WalkConfig,
 )
-from replicate.sim.walk_result import WalkResult
+from replicate.sim.walk_result import WalkRecord, WalkResult, build_result
 from replicate.sim.world import as_heightfield, load_terrain
 
 __all__ = [
@@ -840,91 +838,23 @@ class _Walker:
             }
         )
 
-    def _footholds_table(self, log: pd.DataFrame) -> pd.DataFrame:
-        """The footholds, with each stance's slip and tilt residual (:mod:`steps`)."""
-        table = pd.DataFrame(self.footholds)
-        if table.empty:
-            return table
-        touchdown = table[["touchdown_x", "touchdown_y"]].to_numpy()
-        nominal = table[["nominal_x", "nominal_y"]].to_numpy()
-        planned = table[["planned_x", "planned_y"]].to_numpy()
-        first = table[["first_contact_x", "first_contact_y"]].to_numpy()
-        table["offset_m"] = np.hypot(*(touchdown - nominal).T)
-        table["moved_planned_m"] = np.hypot(*(planned - nominal).T)  # what the planner did
-        table["tracking_m"] = np.hypot(*(touchdown - planned).T)  # what the controller missed
-        table["settle_m"] = np.hypot(*(touchdown - first).T)  # of it, while the sole loaded
-        measures = []
-        for row, hip in zip(
-            table.itertuples(index=False),
-            table[["plan_hip_x", "plan_hip_y", "plan_hip_z"]].to_numpy(),
-            strict=True,
-        ):  # one patch per step: where the foot was planned, on the true terrain
-            patch = steps.terrain_patch(self.field, hip, resolution=self.yardstick.resolution)
-            offsets = [
-                (row.nominal_x - hip[0], row.nominal_y - hip[1]),
-                (row.touchdown_x - hip[0], row.touchdown_y - hip[1]),
-            ]
-            (je_n, class_n), (je_t, class_t) = steps.cell_measures(
-                self.yardstick, patch, row.leg, self.foot_shape, offsets
-            )
-            measures.append((je_n, je_t, class_n, class_t))
-        columns = ["j_e_nominal", "j_e_touchdown", "class_nominal", "class_touchdown"]
-        table[columns] = np.array(measures, dtype=float)
-        per_stance = steps.stance_measures(len(table), self._slips_table(), self._stance_table(log))
-        return pd.concat([table, per_stance], axis=1)
-
-    def _slips_table(self) -> pd.DataFrame:
-        return pd.DataFrame(self.slips, columns=list(SLIP_COLUMNS))
-
-    def _stance_table(self, log: pd.DataFrame) -> pd.DataFrame:
-        return steps.stance_residuals(pd.DataFrame(self.stances), log)
-
     def _result(self, wall: float) -> WalkResult:
-        columns = ["t", "x", "y", "z", "roll", "pitch", "yaw", "travelled", "phase", "swing_leg"]
-        log = pd.DataFrame(self.log, columns=columns)
-        walking = log[log["phase"] != "settle"]
-        travelled = float(walking["travelled"].iloc[-1]) if len(walking) else 0.0
-        if len(walking) > 1:
-            d = walking["travelled"].to_numpy()
-            _, roll = smoothed_over_distance(d, walking["roll"].to_numpy())
-            _, pitch = smoothed_over_distance(d, walking["pitch"].to_numpy())
-            duration = float(walking["t"].iloc[-1] - walking["t"].iloc[0])
-        else:
-            roll = pitch = np.array([])
-            duration = 0.0
-        stop = self.stop or "ended"
-        enough = len(self.step_starts) >= causes.WINDOW_STEPS
-        window = self.step_starts[-causes.WINDOW_STEPS] if enough else 0.0
-        cause = causes.stop_cause(stop, self.events, window)
+        """The walk's :class:`WalkResult` from what it recorded (:func:`build_result`)."""
         tracking = self.robot.tracking
         pb.disconnect(self.client)
-        return WalkResult(
-            config=self.config,
-            travelled_m=travelled,
-            fell=stop.startswith("fell"),
-            stuck=stop.startswith("stuck"),
-            stop_reason=stop,
-            stop_cause=cause,
-            stop_detail=causes.stop_detail(self.events, window, cause) if cause else "",
-            max_abs_roll_deg=max_abs_deg(roll),
-            max_abs_pitch_deg=max_abs_deg(pitch),
-            max_abs_roll_deg_raw=max_abs_deg(walking["roll"].to_numpy()),
-            max_abs_pitch_deg_raw=max_abs_deg(walking["pitch"].to_numpy()),
-            mean_speed_mps=travelled / duration if duration > 0 else 0.0,
-            sim_time_s=self.t,
-            wall_time_s=wall,
+        return build_result(
+            self.config,
+            WalkRecord(self.log, self.footholds, self.slips, self.stances, self.events),
+            stop=self.stop or "ended",
+            step_starts=self.step_starts,
+            sim_time=self.t,
+            wall_time=wall,
             planning_ms=self.planning_ms,
-            log=log,
-            footholds=self._footholds_table(log),
-            slips=self._slips_table(),
-            stances=self._stance_table(log),
-            heightfield=self.field,
-            swing_collisions=self.swing_collisions,
-            ik_failures=self.ik_failures,
-            replans=self.replans,
-            joint_tracking_rms_deg=math.degrees(tracking.rms),
-            joint_tracking_max_deg=math.degrees(tracking.max_abs),
-            events=tuple(self.events),
+            field=self.field,
+            yardstick=self.yardstick,
+            foot_shape=self.foot_shape,
+            counts=(self.swing_collisions, self.ik_failures, self.replans),
+            tracking=(math.degrees(tracking.rms), math.degrees(tracking.max_abs)),
         )
 
 
