@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +134,7 @@ __all__ = [
     "TILT_LIMIT",
     "TIME_STEP",
     "TOUCHDOWN_FORCE",
+    "StepPlan",
     "WalkConfig",
     "WalkResult",
     "check_choice",
@@ -158,6 +160,23 @@ def make_planner(name: str, checkpoint: str | Path | None, alpha_d: float = ALPH
             return OraclePlanner.from_checkpoint(checkpoint, alpha_d=alpha_d)
         return OraclePlanner(alpha_d=alpha_d)
     return BaselinePlanner()
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """What a step's plan decided (:meth:`_Walker._plan`): the planner's choice, the foothold in
+    the world [m] (the patch's median height under a fallback on a missing cell), the hip it was
+    planned from [m], its cost (the exact oracle's eq. 1 total at the chosen cell, on the
+    planner's map), the patch and its share of unmapped cells, and the plan's timing [ms]:
+    ``map_ms``, ``planning_ms``, ``network_ms``."""
+
+    choice: Any
+    foothold: np.ndarray
+    hip: np.ndarray
+    cost: float
+    patch: Patch
+    patch_missing: float
+    timing: dict[str, float]
 
 
 class _Walker:
@@ -239,8 +258,6 @@ class _Walker:
         self.collided = [False] * STUCK_STEPS  # the latest steps' swings, for stop_reason
         self.touched = False  # the swing's touchdown force was felt
         self.swinging: int | None = None  # the leg in swing (its IK uses the measured base)
-        self._patch: Patch | None = None  # the swing leg's latest patch
-        self._patch_missing = 0.0  # its share of unmapped cells
         # The plan: base pose, feet targets (world), each leg's load share and reference.
         self.state = self.robot.base_state()
         self.origin_x = float(self.state.position[0])
@@ -498,14 +515,14 @@ class _Walker:
         nominal, fraction, margin = self._nominal(leg)
         if not self._shift(k, nominal):
             return False
-        choice, foothold = self._plan(k, nominal)
-        if choice is None:
+        plan = self._plan(k, nominal)
+        if plan is None:
             return False
-        collided = self._swing(k, foothold)
+        collided = self._swing(k, plan)
         if self.stop:
             return False
         touchdown, contact = self._touchdown(k)
-        self._record(step, leg, nominal, fraction, margin, choice, foothold, touchdown, contact)
+        self._record(step, leg, nominal, fraction, margin, plan, touchdown, contact)
         self.collided = [*self.collided[1:], collided]
         self.swing_collisions += int(collided)
         self.footholds[-1]["swing_collision"] = collided
@@ -651,9 +668,10 @@ class _Walker:
                 touchdown_x=x, touchdown_y=y, touchdown_z=z, sole_contacts=self._contact_points(k)
             )
 
-    def _plan(self, k: int, nominal: np.ndarray) -> tuple[Any, np.ndarray | None]:
+    def _plan(self, k: int, nominal: np.ndarray) -> StepPlan | None:
         """Map the swing leg's hip-centred patch (the hip where the base now stands, as the foot
-        will land), then let the planner choose on it."""
+        will land), then let the planner choose on it; None when the nominal left the map (the
+        walk stops, stuck)."""
         self.phase = "plan"
         self.state = self.robot.base_state()
         hip = self.robot.hip_positions(self.state)[k]
@@ -667,7 +685,7 @@ class _Walker:
         except ValueError:
             # The feet held back (by an obstacle) while the nominals went on: a stall too.
             self.stop = f"stuck: nominal foothold outside the map ({stall_cause(self.collided)})"
-            return None, None
+            return None
         t0 = time.perf_counter()
         try:
             choice = self.planner.plan(elevation, cell, self.foot_shape, LEGS[k])
@@ -678,35 +696,34 @@ class _Walker:
         self.planning_ms.append((time.perf_counter() - t0) * 1e3)
         # The step's parts [ms]: ray casts and patch, the whole plan, its network (CNN only).
         network_ms = getattr(self.planner, "network_ms", None)
-        self._timing = {
+        timing = {
             "map_ms": map_ms,
             "planning_ms": self.planning_ms[-1],
             "network_ms": math.nan if network_ms is None else network_ms,
         }
         check_choice(choice, elevation, patch.resolution, self.planner)
-        self._plan_hip = hip.copy()
         if self.yardstick is self.planner:
-            self._plan_cost = choice.cost
+            cost = choice.cost
         else:  # the exact oracle's eq. 1 total at the planned cell, on the map planned on
             total = self.yardstick.total_map(elevation, cell, self.foot_shape, LEGS[k])
-            self._plan_cost = float(total[choice.index])
+            cost = float(total[choice.index])
         x, y = hip[0] + choice.position[0], hip[1] + choice.position[1]
         z = hip[2] + choice.position[2]
         if not np.isfinite(z):  # the nominal fallback on a missing cell: the patch's median
             z = float(np.nanmedian(patch.heights)) if np.isfinite(patch.heights).any() else 0.0
-        self._patch = patch
-        self._patch_missing = float(np.isnan(patch.heights).mean())
-        return choice, np.array([x, y, z])
+        missing = float(np.isnan(patch.heights).mean())
+        return StepPlan(choice, np.array([x, y, z]), hip.copy(), cost, patch, missing, timing)
 
-    def _swing(self, k: int, foothold: np.ndarray) -> bool:
+    def _swing(self, k: int, plan: StepPlan) -> bool:
         """Lift the foot from where it stands (ending its stance: its drift is a slip) along the
-        spline to the foothold; returns whether it touched the terrain before its descent (or
-        with its shank at any time): a swing collision."""
-        cfg, leg = self.config, LEGS[k]
+        spline to the planned foothold, over the highest terrain of the plan's patch under its
+        path; returns whether it touched the terrain before its descent (or with its shank at
+        any time): a swing collision."""
+        cfg, leg, foothold = self.config, LEGS[k], plan.foothold
         self.phase = "swing"
         lift = self.robot.foot_positions(self.robot.base_state())[k]
         land = foothold + np.array([0.0, 0.0, CONTACT_OFFSET])
-        highest = _terrain_max(self._patch, lift, land)
+        highest = _terrain_max(plan.patch, lift, land)
         apex = gait.swing_apex(lift, land, highest, cfg.clearance)
         apex = gait.reachable_apex(
             lift, land, apex, highest, self.robot.base_state(), LEGS[k], cfg.clearance
@@ -800,9 +817,7 @@ class _Walker:
         )
         self.loaded[k] = False
 
-    def _record(
-        self, step, leg, nominal, fraction, margin, choice, foothold, touchdown, contact
-    ) -> None:
+    def _record(self, step, leg, nominal, fraction, margin, plan: StepPlan, touchdown, contact):
         hip = self.robot.hip_positions(self.state)[LEGS.index(leg)]
         offset = (np.append(nominal, hip[2]) - hip) @ self.base_rotation
         self.footholds.append(
@@ -815,26 +830,26 @@ class _Walker:
                 "nominal_dy_hip": offset[1],
                 "nominal_step_fraction": fraction,
                 "nominal_margin_m": margin,
-                "planned_x": foothold[0],
-                "planned_y": foothold[1],
-                "planned_z": foothold[2],
+                "planned_x": plan.foothold[0],
+                "planned_y": plan.foothold[1],
+                "planned_z": plan.foothold[2],
                 "touchdown_x": touchdown[0],
                 "touchdown_y": touchdown[1],
                 "touchdown_z": touchdown[2],
                 "first_contact_x": touchdown[0],
                 "first_contact_y": touchdown[1],
                 "first_contact_z": touchdown[2],
-                "plan_hip_x": self._plan_hip[0],
-                "plan_hip_y": self._plan_hip[1],
-                "plan_hip_z": self._plan_hip[2],
+                "plan_hip_x": plan.hip[0],
+                "plan_hip_y": plan.hip[1],
+                "plan_hip_z": plan.hip[2],
                 "sole_contacts": self._sole_contacts,
-                "cost": self._plan_cost,
-                "planner_cost": choice.cost,
-                "feasible": choice.feasible,
-                "patch_missing": self._patch_missing,
+                "cost": plan.cost,
+                "planner_cost": plan.choice.cost,
+                "feasible": plan.choice.feasible,
+                "patch_missing": plan.patch_missing,
                 "contact": contact,
                 "t": self.t,
-                **self._timing,
+                **plan.timing,
             }
         )
 
