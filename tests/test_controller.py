@@ -210,29 +210,26 @@ def test_swing_collisions_are_counted_and_the_feet_do_not_get_over_the_bar():
 
 
 def test_tilt_feedback_turns_the_stance_frame_against_the_error_and_is_clamped():
-    """The base roll/pitch PI (``_Walker._tilt_corrected``): for a measured base pitched and
-    rolled by d from the plan, the first correction is -TILT_GAIN d (plus the integral's first
-    tick), it grows while the error lasts, and neither the integral nor the correction passes
-    its clamp."""
-    from types import SimpleNamespace
-
+    """The base roll/pitch PI (``replicate.sim.tilt.TiltFeedback``): for a measured base pitched
+    and rolled by d from the plan, the first correction is -TILT_GAIN d (plus the integral's
+    first tick), it grows while the error lasts, and neither the integral nor the correction
+    passes its clamp."""
     from replicate.sim.gait import rpy_matrix
+    from replicate.sim.tilt import TiltFeedback
 
     planned = rpy_matrix(np.array([0.02, -0.03, 0.4]))
     error = np.array([0.01, -0.005])  # roll, pitch [rad], in the base frame
     measured = planned @ rpy_matrix(np.array([error[0], error[1], 0.0]))
-    walker = SimpleNamespace(
-        base_rotation=planned, state=SimpleNamespace(rotation=measured), tilt_integral=np.zeros(2)
-    )
+    feedback = TiltFeedback()
     dt = walk.CONTROL_EVERY * walk.TIME_STEP
-    corrected = walk._Walker._tilt_corrected(walker)
-    turn = planned.T @ corrected
+    assert feedback.dt == dt
+    turn = planned.T @ feedback.corrected(planned, measured)
     expected = -(walk.TILT_GAIN + walk.TILT_INTEGRAL_GAIN * dt) * error
     np.testing.assert_allclose([turn[2, 1], -turn[2, 0]], expected, rtol=2e-3)
     for _ in range(2000):  # a lasting error: the integral saturates at its clamp
-        corrected = walk._Walker._tilt_corrected(walker)
-    assert np.all(np.abs(walker.tilt_integral) <= walk.TILT_INTEGRAL_LIMIT + 1e-15)
-    assert abs(walker.tilt_integral[0]) == pytest.approx(walk.TILT_INTEGRAL_LIMIT)
-    walker.state.rotation = planned @ rpy_matrix(np.array([0.3, 0.0, 0.0]))  # a foot caught
-    turn = planned.T @ walk._Walker._tilt_corrected(walker)
+        feedback.corrected(planned, measured)
+    assert np.all(np.abs(feedback.integral) <= walk.TILT_INTEGRAL_LIMIT + 1e-15)
+    assert abs(feedback.integral[0]) == pytest.approx(walk.TILT_INTEGRAL_LIMIT)
+    caught = planned @ rpy_matrix(np.array([0.3, 0.0, 0.0]))  # a foot caught on an obstacle
+    turn = planned.T @ feedback.corrected(planned, caught)
     assert math.atan2(turn[2, 1], turn[2, 2]) == pytest.approx(-walk.TILT_LIMIT, rel=1e-9)

@@ -68,6 +68,7 @@ from replicate.sim.feet import CONTACT_OFFSET
 from replicate.sim.mapping import ElevationMap, ElevationMapper, Patch
 from replicate.sim.robot import SPAWN_HEIGHT, Robot
 from replicate.sim.termination import stall_cause, stall_reason
+from replicate.sim.tilt import TiltFeedback
 from replicate.sim.walk_checks import check_choice, check_spawn, spawn_feet, standing_feet
 from replicate.sim.walk_config import (
     BODY_CHECK_EVERY,
@@ -264,7 +265,7 @@ class _Walker:
         self.base_pos = self.state.position.copy()
         self.base_rpy = np.zeros(3)
         self.base_rotation = np.eye(3)
-        self.tilt_integral = np.zeros(2)  # [rad s] of the roll/pitch error
+        self.tilt = TiltFeedback()  # the base's roll/pitch PI
         self.targets = self.robot.foot_positions(self.state)
         self.load = np.ones(len(LEGS))
         self.slide = np.zeros((len(LEGS), 3))  # [m] each loaded stance's sliding so far
@@ -320,7 +321,9 @@ class _Walker:
         if self.landing:  # a landing foot yields vertically as its sole takes the load
             for j in self.landing:
                 self.targets[j, 2] = min(self.targets[j, 2], feet[j, 2])
-        local = (self.targets - self.base_pos) @ self._tilt_corrected()
+        local = (self.targets - self.base_pos) @ self.tilt.corrected(
+            self.base_rotation, self.state.rotation
+        )
         measured = (self.targets - self.state.position) @ self.state.rotation
         if self.swinging is not None:  # the swing foot tracks its path in the world
             k = self.swinging
@@ -383,21 +386,6 @@ class _Walker:
             return np.zeros(3)
         before, now, after = self._swing_path
         return (after - 2 * now + before) / dt**2
-
-    def _tilt_corrected(self) -> np.ndarray:
-        """The planned base rotation turned against the measured roll and pitch error (PI):
-        the stance legs' targets in this frame lengthen the legs on the side that sags, so the
-        base tracks the planned pose instead of settling into the soles' and joints' compliance
-        (a base-pose feedback as a whole-body controller's). The error's integral is clamped
-        to :data:`TILT_INTEGRAL_LIMIT`, the correction to :data:`TILT_LIMIT`."""
-        error_rotation = self.base_rotation.T @ self.state.rotation  # body frame
-        error = np.array([error_rotation[2, 1], -error_rotation[2, 0]])  # roll, pitch [rad]
-        integral = self.tilt_integral + error * (CONTROL_EVERY * TIME_STEP)
-        limit = TILT_INTEGRAL_LIMIT
-        self.tilt_integral = np.minimum(np.maximum(integral, -limit), limit)
-        correction = -(TILT_GAIN * error + TILT_INTEGRAL_GAIN * self.tilt_integral)
-        correction = np.minimum(np.maximum(correction, -TILT_LIMIT), TILT_LIMIT)
-        return self.base_rotation @ gait.rpy_matrix(np.array([correction[0], correction[1], 0.0]))
 
     def _check_fall(self) -> bool:
         state = self.state

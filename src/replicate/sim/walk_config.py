@@ -75,11 +75,11 @@ SOLVER_ITERATIONS = 10
 #: 0.5 cm inwards) by 1 + the gain.
 SWING_FEEDBACK = 1.0
 SWING_LEAD_LIMIT = 0.02  # [m] the largest lead (a swing's lag is under 2 cm; a blocked foot's not)
-#: Base roll/pitch feedback (:meth:`_Walker._tilt_corrected`): proportional gain, integral gain
-#: [1/s] and the integral's clamp [rad s] (at most 1.7 deg of correction from the integral).
-#: Chosen by measurement on 1 m flat walks (soft feet, 2 seeds, both planners): max raw tilt
-#: without feedback 1.5-1.9 deg; 1/5: 1.2-1.5; 1.5/10: 1.3-1.5; 2/10: about the same; 3/20
-#: oscillates (slip 2.5-5 cm).
+#: Base roll/pitch feedback (:class:`replicate.sim.tilt.TiltFeedback`): proportional gain,
+#: integral gain [1/s] and the integral's clamp [rad s] (at most 1.7 deg of correction from the
+#: integral). Chosen by measurement on 1 m flat walks (soft feet, 2 seeds, both planners): max
+#: raw tilt without feedback 1.5-1.9 deg; 1/5: 1.2-1.5; 1.5/10: 1.3-1.5; 2/10: about the same;
+#: 3/20 oscillates (slip 2.5-5 cm).
 TILT_GAIN = 1.5
 TILT_INTEGRAL_GAIN = 10.0
 TILT_INTEGRAL_LIMIT = 0.003
