@@ -233,3 +233,26 @@ def test_tilt_feedback_turns_the_stance_frame_against_the_error_and_is_clamped()
     caught = planned @ rpy_matrix(np.array([0.3, 0.0, 0.0]))  # a foot caught on an obstacle
     turn = planned.T @ feedback.corrected(planned, caught)
     assert math.atan2(turn[2, 1], turn[2, 2]) == pytest.approx(-walk.TILT_LIMIT, rel=1e-9)
+
+
+def test_the_fall_rule_names_what_happened_in_its_order():
+    """``replicate.sim.termination.fall_reason``: a non-finite state first, then the tilt
+    beyond FALL_TILT; the ground height and the body contact only on a checking tick."""
+    from replicate.sim.termination import fall_reason
+
+    def ground(x, y):
+        return 0.1
+
+    def never():
+        return False
+
+    level, up = np.zeros(3), np.array([0.0, 0.0, 0.6])
+    assert fall_reason(up, level, True, ground, never) is None
+    nan = np.array([np.nan, 0.0, 0.6])
+    assert fall_reason(nan, level, True, ground, never) == "fell: non-finite state"
+    tilted = np.array([walk.FALL_TILT + 0.01, 0.0, 0.0])
+    assert fall_reason(up, tilted, False, ground, never) == "fell: tilt"
+    low = np.array([0.0, 0.0, 0.1 + walk.FALL_HEIGHT - 0.01])
+    assert fall_reason(low, level, False, ground, never) is None  # not a checking tick
+    assert fall_reason(low, level, True, ground, never) == "fell: base low"
+    assert fall_reason(up, level, True, ground, lambda: True) == "fell: body on the ground"

@@ -1,14 +1,19 @@
-"""The stuck rule of a walk (less than :data:`~replicate.sim.walk_config.STUCK_PROGRESS` of
-progress over :data:`~replicate.sim.walk_config.STUCK_STEPS` steps) and what a stall is put down
-to."""
+"""How a walk ends other than by arriving: the fall rule (:func:`fall_reason`: a non-finite
+state, |roll| or |pitch| beyond :data:`~replicate.sim.walk_config.FALL_TILT`, the base within
+:data:`~replicate.sim.walk_config.FALL_HEIGHT` of the terrain, a body on the ground) and the stuck
+rule (less than :data:`~replicate.sim.walk_config.STUCK_PROGRESS` of progress over
+:data:`~replicate.sim.walk_config.STUCK_STEPS` steps), with what a stall is put down to."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
-from replicate.sim.walk_config import STUCK_PROGRESS, STUCK_STEPS
+import numpy as np
+
+from replicate.sim.walk_config import FALL_HEIGHT, FALL_TILT, STUCK_PROGRESS, STUCK_STEPS
 
 __all__ = [
+    "fall_reason",
     "stall_cause",
     "stall_reason",
 ]
@@ -31,3 +36,25 @@ def stall_reason(progress: Sequence[float], collided: Sequence[bool]) -> str | N
     if len(progress) <= STUCK_STEPS or progress[-1] - progress[-1 - STUCK_STEPS] >= STUCK_PROGRESS:
         return None
     return f"stuck: less than {STUCK_PROGRESS} m in {STUCK_STEPS} steps ({stall_cause(collided)})"
+
+
+def fall_reason(
+    position: np.ndarray,
+    rpy: np.ndarray,
+    check_ground: bool,
+    ground: Callable[[float, float], float],
+    body_on_ground: Callable[[], bool],
+) -> str | None:
+    """Why the base at ``position`` [m] with ``rpy`` [rad] has fallen, or None: a non-finite
+    state, then the tilt; on a ``check_ground`` tick also the base's height above
+    ``ground(x, y)`` and then ``body_on_ground()`` (a contact query, asked last)."""
+    if not (np.isfinite(position).all() and np.isfinite(rpy).all()):
+        return "fell: non-finite state"
+    if abs(rpy[0]) > FALL_TILT or abs(rpy[1]) > FALL_TILT:
+        return "fell: tilt"
+    if check_ground:
+        if position[2] - float(ground(position[0], position[1])) < FALL_HEIGHT:
+            return "fell: base low"
+        if body_on_ground():
+            return "fell: body on the ground"
+    return None

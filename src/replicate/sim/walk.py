@@ -67,7 +67,7 @@ from replicate.sim import causes, gait
 from replicate.sim.feet import CONTACT_OFFSET
 from replicate.sim.mapping import ElevationMap, ElevationMapper, Patch
 from replicate.sim.robot import SPAWN_HEIGHT, Robot
-from replicate.sim.termination import stall_cause, stall_reason
+from replicate.sim.termination import fall_reason, stall_cause, stall_reason
 from replicate.sim.tilt import TiltFeedback
 from replicate.sim.walk_checks import check_choice, check_spawn, spawn_feet, standing_feet
 from replicate.sim.walk_config import (
@@ -388,20 +388,18 @@ class _Walker:
         return (after - 2 * now + before) / dt**2
 
     def _check_fall(self) -> bool:
-        state = self.state
-        finite = np.isfinite(state.position).all() and np.isfinite(state.rpy).all()
-        if not finite:
-            self.stop = "fell: non-finite state"
-            return True
-        roll, pitch = state.rpy[0], state.rpy[1]
-        if abs(roll) > FALL_TILT or abs(pitch) > FALL_TILT:
-            self.stop = "fell: tilt"
-        elif self.control_ticks % CHECK_EVERY == 0:
-            ground = float(self.field.height_at(state.position[0], state.position[1]))
-            if state.position[2] - ground < FALL_HEIGHT:
-                self.stop = "fell: base low"
-            elif self.robot.body_contact(self.terrain):
-                self.stop = "fell: body on the ground"
+        """Whether the walk has stopped: :func:`~replicate.sim.termination.fall_reason` of the
+        measured base (the terrain and the bodies checked at 50 Hz) sets the stop."""
+        reason = fall_reason(
+            self.state.position,
+            self.state.rpy,
+            self.control_ticks % CHECK_EVERY == 0,
+            self.field.height_at,
+            lambda: self.robot.body_contact(self.terrain),
+        )
+        if reason is not None:
+            self.stop = reason
+            if reason == "fell: body on the ground":
                 self._event("collision", "body", "the body or a thigh touched the ground")
         return self.stop is not None
 
