@@ -344,51 +344,47 @@ def test_a_study_on_a_two_node_loopback_cluster_survives_a_killed_worker(tmp_pat
     assert set(rows["key"]) == {json.loads((pool / f"{s}.json").read_text())["key"] for s in stems}
 
 
+def _committed(name: str):
+    """A committed study of profile ``name``: the profile, its folder, what of it is current
+    (:func:`collect_study`, nothing adopted or recorded) and its table, each row once with its
+    footholds table; skipped when none is committed yet."""
+    from replicate.paths import project_root
+
+    profile = get_profile(name)
+    folder = project_root() / "figures" / name
+    if not (folder / "study_runs.csv").is_file():
+        pytest.skip(f"no committed {name} study yet: `make {name}` writes it")
+    study = collect_study(profile, adopt=False, record=False)
+    table = read_table(folder / "study_runs.csv")
+    assert table["stem"].is_unique and len(table) == len(study.rows) + len(study.stale_rows)
+    footholds = sorted((folder / "study_footholds").glob("*.csv.gz"))
+    assert sorted(p.name.removesuffix(".csv.gz") for p in footholds) == sorted(table["stem"])
+    return profile, folder, study, table
+
+
 def test_the_committed_study_is_current_or_drawn_as_stale_and_within_its_size():
     """``figures/study/``: every committed row is of this code and the committed network, or,
     while a change to the simulation or the platform has not yet been rerun (``make study``),
     every row is stale, kept, and drawn as such: the committed results say ``drawn_stale`` (the
     README's block says *stale*). Each row once, with its footholds table; the results (table
     and footholds) stay under 20 MB."""
-    from replicate.paths import project_root
-
-    profile = get_profile("study")
-    folder = project_root() / "figures" / "study"
-    if not (folder / "study_runs.csv").is_file():
-        pytest.skip("no committed study yet: `make study` writes it")
-    study = collect_study(profile, adopt=False, record=False)
-    table = read_table(folder / "study_runs.csv")
+    _, folder, study, _ = _committed("study")
     results = json.loads((folder / "results.json").read_text())["07_alpha_d_study"]["study"]
     assert results["stale"] == len(study.stale)
     # All stale: drawn as what they are; a rerun under way draws its fresh part only.
     assert bool(results.get("drawn_stale")) == (bool(study.stale) and not study.rows)
-    assert table["stem"].is_unique and len(table) == len(study.rows) + len(study.stale_rows)
-    footholds = sorted((folder / "study_footholds").glob("*.csv.gz"))
-    assert sorted(p.name.removesuffix(".csv.gz") for p in footholds) == sorted(table["stem"])
-    size = (folder / "study_runs.csv").stat().st_size + sum(p.stat().st_size for p in footholds)
-    assert size < 20_000_000
+    files = [folder / "study_runs.csv", *(folder / "study_footholds").glob("*.csv.gz")]
+    assert sum(p.stat().st_size for p in files) < 20_000_000
 
 
 def test_the_committed_grip_study_holds_each_walk_once_within_25_mb():
     """``figures/grip/`` (issue 41, ``make grip``): each committed walk once, with its footholds
-    table, keyed by its condition (current, or stale rows kept until their rerun), and what is
-    committed of the folder, network included, under 25 MB."""
-    from replicate.paths import project_root
-
-    profile = get_profile("grip")
-    folder = project_root() / "figures" / "grip"
-    if not (folder / "study_runs.csv").is_file():
-        pytest.skip("no committed grip study yet: `make grip` writes it")
-    study = collect_study(profile, adopt=False, record=False)
-    table = read_table(folder / "study_runs.csv")
-    assert table["stem"].is_unique and len(table) == len(study.rows) + len(study.stale_rows)
+    table, of a condition of the grip profile (current, or stale rows kept until their rerun),
+    and what is committed of the folder, network included, under 25 MB."""
+    profile, folder, _, table = _committed("grip")
     assert set(table["stem"]) <= {c.stem for c in study_conditions(profile)}
-    footholds = sorted((folder / "study_footholds").glob("*.csv.gz"))
-    assert sorted(p.name.removesuffix(".csv.gz") for p in footholds) == sorted(table["stem"])
-    assert set(table["friction"]) <= {0.3, 0.4, 0.8} and set(table["terrain"]) <= {
-        "platform",
-        "flat",
-    }
+    assert set(table["friction"]) <= {0.3, 0.4, 0.8}
+    assert set(table["terrain"]) <= {"platform", "flat"}
     # best.onnx is built beside the network by the CNN planner (git-ignored, not committed)
     size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file() and p.suffix != ".onnx")
     assert size < 25_000_000
