@@ -29,6 +29,7 @@ from replicate.planner import OraclePlanner
 from replicate.sim.steps import cell_measures
 from replicate.sim.world import Heightfield
 from replicate.study.grip import (
+    arm_measures,
     partial_spearman,
     planner_differences,
     slip_given_slope,
@@ -214,3 +215,19 @@ def test_the_survey_resumes_from_its_table_and_benches_only_what_is_missing(tmp_
     assert calls == [tasks[1].key] and len(both) == 2
     again = run_survey(tasks, path, progress=False, submit=submit)
     assert calls == [tasks[1].key] and again.equals(both)
+
+
+def test_arm_measures_are_means_with_t_intervals_per_terrain_friction_foot_and_planner():
+    table = pd.concat(
+        [
+            _table("baseline", [4.0, 5.0, 6.0]),
+            _table("baseline", [1.0, 2.0], mu=0.3).assign(terrain="flat"),
+        ]
+    )
+    out = arm_measures(table).set_index(["terrain", "friction"])
+    platform = out.loc[("platform", 0.4)]
+    assert (platform.runs, platform.max_abs_roll_deg) == (3, pytest.approx(5.0))
+    half = stats.t.ppf(0.975, 2) * 1.0 / math.sqrt(3)
+    assert platform.max_abs_roll_deg_high == pytest.approx(5.0 + half)
+    flat = out.loc[("flat", 0.3)]
+    assert (flat.runs, flat.max_abs_roll_deg, flat.fell_share) == (2, 1.5, 0.0)

@@ -2,12 +2,13 @@
 with the foot-terrain friction mu in {0.3, 0.4, 0.8}, and flat-ground baseline controls.
 
 Per arm (mu, foot, planner): the runs that crossed, fell (with their causes) or got stuck with
-exact binomial intervals (:func:`arm_outcomes`); each foot-aware planner's mean max |roll| and
-|pitch| (smoothed as in Figs. 11 and 14, and raw), mean stance slip and fall rate minus the
-baseline's, with 95 % Welch intervals over runs (:func:`planner_differences`); and per arm the
-partial Spearman correlation of a step's stance slip with the walking foot's ``a_e J_e`` at
-touchdown given the terrain's slope there (:func:`slip_given_slope`), with a 95 % bootstrap
-interval over runs (steps of one walk are not independent).
+exact binomial intervals (:func:`arm_outcomes`), and the mean of each measure with its 95 %
+interval, the flat-ground controls' too (:func:`arm_measures`); each foot-aware planner's mean
+max |roll| and |pitch| (smoothed as in Figs. 11 and 14, and raw), mean stance slip and fall
+rate minus the baseline's, with 95 % Welch intervals over runs (:func:`planner_differences`);
+and per arm the partial Spearman correlation of a step's stance slip with the walking foot's
+``a_e J_e`` at touchdown given the terrain's slope there (:func:`slip_given_slope`), with a 95 %
+bootstrap interval over runs (steps of one walk are not independent).
 
 The touchdown slope (:func:`touchdown_slopes`) is the tilt of the least-squares plane through
 the true terrain (the run's layout, 1 cm heightfield, bilinear) on a :data:`SLOPE_GRID` grid of
@@ -23,7 +24,7 @@ import numpy as np
 import pandas as pd
 from scipy.stats import rankdata, spearmanr
 
-from replicate.sim.metrics import difference_interval
+from replicate.sim.metrics import difference_interval, mean_interval
 from replicate.sim.world import PLATFORM_START, Heightfield, platform
 from replicate.study.analysis import outcome_rates
 
@@ -31,6 +32,7 @@ __all__ = [
     "DIFFERENCE_MEASURES",
     "SLOPE_GRID",
     "SLOPE_SPACING",
+    "arm_measures",
     "arm_outcomes",
     "partial_spearman",
     "planner_differences",
@@ -74,6 +76,24 @@ def arm_outcomes(table: pd.DataFrame) -> pd.DataFrame:
     out = pd.concat(rows, ignore_index=True)
     front = ["terrain", "friction", "foot", "planner"]
     return out[front + [c for c in out.columns if c not in front and c != "alpha_d"]]
+
+
+def arm_measures(table: pd.DataFrame) -> pd.DataFrame:
+    """Per terrain, mu, foot and planner (the flat-ground controls included): the runs and the
+    mean of each :data:`DIFFERENCE_MEASURES` measure over them with its 95 % Student-t interval
+    (``_low``, ``_high``; NaN with one run)."""
+    terrain = table.get("terrain", pd.Series("platform", index=table.index)).fillna("platform")
+    runs = table.assign(terrain=terrain, fell_share=lambda t: t["fell"].astype(float))
+    rows = []
+    keys = ["terrain", "friction", "foot", "planner"]
+    for (where, mu, foot, planner), arm in runs.groupby(keys):
+        row = {"terrain": where, "friction": float(mu), "foot": foot, "planner": planner}
+        row["runs"] = len(arm)
+        for measure, _ in DIFFERENCE_MEASURES:
+            mean, low, high = mean_interval(arm[measure])
+            row |= {measure: mean, f"{measure}_low": low, f"{measure}_high": high}
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def planner_differences(table: pd.DataFrame) -> pd.DataFrame:
