@@ -31,11 +31,15 @@ The passive joints' springs are the walk's explicit ``tau = -k q - d qdot``
 from __future__ import annotations
 
 import math
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
+from functools import partial
 
 import numpy as np
 
 from replicate.contact.rig import Rig, rig
+from replicate.environ import exit_with_parent, one_thread
 from replicate.foot import FootShape, get_foot
 from replicate.maps import cell_position, check_resolution
 from replicate.sim.world import Heightfield
@@ -369,12 +373,6 @@ def grip_margins(
         _check(patch, cell, options.get("resolution", 0.02), options.get("mu", 0.8), load)
     if workers <= 1 or len(cells) <= 1:
         return [grip_margin(patch, cell, foot, **options) for cell in cells]
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-    from functools import partial
-
-    from replicate.environ import exit_with_parent, one_thread
-
     run = partial(grip_margin, patch, foot=foot, **options)
     with (
         one_thread(),

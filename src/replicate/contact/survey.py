@@ -31,7 +31,6 @@ Ray, notebook 08 in a process pool.
 from __future__ import annotations
 
 import functools
-import math
 import multiprocessing as mp
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -40,10 +39,10 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.stats import rankdata
 
 from replicate.contact.bench import ENGINES, HALF_EXTENT, footprint_centre, grip_margin
 from replicate.contact.checks import foot_label
+from replicate.contact.ranks import CORRELATIONS, rank_correlations
 from replicate.cost import CostWeights, cost_from_fit, fit_terrain
 from replicate.environ import exit_with_parent, one_thread
 from replicate.foot import BALL, FLAT, SOFT, FootShape, get_foot
@@ -97,15 +96,6 @@ STRATA = 8
 CELLS_TABLE = "grip_cells.csv"
 #: Its rank correlations (:func:`rank_correlations`), beside it.
 CORRELATIONS_TABLE = "grip_correlations.csv"
-#: (cost, grip) pairs of :func:`rank_correlations`.
-CORRELATIONS = (
-    ("j_e", "slide_ratio"),
-    ("j_e", "tip_moment_nm"),
-    ("cnn_class", "slide_ratio"),
-    ("cnn_class", "tip_moment_nm"),
-)
-#: Bootstrap resamples of an interval.
-RESAMPLES = 2000
 #: A platform patch's hip: height above the terrain under it [m] and lateral range [m].
 PATCH_HIP_HEIGHT, PATCH_HIP_Y = 0.5, 0.25
 
@@ -476,54 +466,3 @@ def run_survey(
     wanted = {t.key for t in tasks}
     table = pd.DataFrame([row for key, row in rows.items() if key in wanted])
     return table.sort_values(list(KEY_COLUMNS), kind="stable", ignore_index=True)
-
-
-# ----------------------------------------------------------------------------- statistics
-
-
-def _rho(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Spearman's rho of each row pair of ``x``, ``y`` ``(m, n)`` (ties: mean ranks; ``inf``
-    ranked above every finite value); NaN for a row with a constant column."""
-    rx, ry = rankdata(x, axis=1), rankdata(y, axis=1)
-    rx -= rx.mean(axis=1, keepdims=True)
-    ry -= ry.mean(axis=1, keepdims=True)
-    den = np.sqrt((rx**2).sum(axis=1) * (ry**2).sum(axis=1))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(den > 0, (rx * ry).sum(axis=1) / den, np.nan)
-
-
-def rank_correlations(
-    table: pd.DataFrame, seed: int = 0, resamples: int = RESAMPLES
-) -> pd.DataFrame:
-    """Per foot, engine and mu, and per pair of :data:`CORRELATIONS`: the cells, Spearman's rho
-    and its 95 % percentile-bootstrap interval over cells (seeded; NaN with fewer than 3 cells or
-    a constant column). The ball's tip moment (0 by the contact model) has no rho."""
-    rows = []
-    rng = np.random.default_rng(seed)
-    for (foot, engine, mu), group in table.groupby(["foot", "engine", "mu"], sort=True):
-        for cost, grip in CORRELATIONS:
-            data = group[[cost, grip]].to_numpy(float)
-            data = data[~np.isnan(data).any(axis=1)]
-            x, y = data[:, 0], data[:, 1]
-            rho = float(_rho(x[None], y[None])[0]) if len(x) >= 3 else math.nan
-            lo = hi = math.nan
-            if math.isfinite(rho):
-                draws = rng.integers(0, len(x), (resamples, len(x)))
-                boot = _rho(x[draws], y[draws])
-                boot = boot[np.isfinite(boot)]
-                if len(boot):
-                    lo, hi = (float(v) for v in np.percentile(boot, [2.5, 97.5]))
-            rows.append(
-                {
-                    "foot": foot,
-                    "engine": engine,
-                    "mu": float(mu),
-                    "cost": cost,
-                    "grip": grip,
-                    "cells": len(x),
-                    "rho": rho,
-                    "rho_low": lo,
-                    "rho_high": hi,
-                }
-            )
-    return pd.DataFrame(rows)

@@ -57,9 +57,13 @@ SLOPE_SPACING = 0.01
 RESAMPLES = 1000
 
 
+def _terrain(table: pd.DataFrame) -> pd.Series:
+    """Each row's terrain (``platform`` for rows written before the column existed)."""
+    return table.get("terrain", pd.Series("platform", index=table.index)).fillna("platform")
+
+
 def _platform_rows(table: pd.DataFrame) -> pd.DataFrame:
-    terrain = table["terrain"] if "terrain" in table else pd.Series("platform", index=table.index)
-    return table[terrain.fillna("platform") == "platform"]
+    return table[_terrain(table) == "platform"]
 
 
 def arm_outcomes(table: pd.DataFrame) -> pd.DataFrame:
@@ -67,8 +71,9 @@ def arm_outcomes(table: pd.DataFrame) -> pd.DataFrame:
     (crossed, fell, stuck with exact 95 % intervals, the stops per cause, Fisher's test of not
     crossing against the baseline of the same mu and terrain)."""
     rows = []
-    terrain = table.get("terrain", pd.Series("platform", index=table.index)).fillna("platform")
-    for (where, mu), group in table.assign(terrain=terrain).groupby(["terrain", "friction"]):
+    for (where, mu), group in table.assign(terrain=_terrain(table)).groupby(
+        ["terrain", "friction"]
+    ):
         rates = outcome_rates(group)
         rows.append(rates.assign(terrain=where, friction=float(mu)))
     if not rows:
@@ -82,8 +87,7 @@ def arm_measures(table: pd.DataFrame) -> pd.DataFrame:
     """Per terrain, mu, foot and planner (the flat-ground controls included): the runs and the
     mean of each :data:`DIFFERENCE_MEASURES` measure over them with its 95 % Student-t interval
     (``_low``, ``_high``; NaN with one run)."""
-    terrain = table.get("terrain", pd.Series("platform", index=table.index)).fillna("platform")
-    runs = table.assign(terrain=terrain, fell_share=lambda t: t["fell"].astype(float))
+    runs = table.assign(terrain=_terrain(table), fell_share=lambda t: t["fell"].astype(float))
     rows = []
     keys = ["terrain", "friction", "foot", "planner"]
     for (where, mu, foot, planner), arm in runs.groupby(keys):
