@@ -4,7 +4,7 @@ Prints the median batch-1 latency of the eager model and of the frozen TorchScri
 (``replicate.model.optimise_for_inference``: BatchNorm folded into the convolutions), both under
 ``torch.inference_mode``, at 1 and 2 threads; the throughput at batch 64; the largest output
 difference between the two (must be <= 1e-4); and the network of the CNN planner's default path,
-the exported graph under ONNX Runtime at one thread (``replicate.export.OnnxPlanner``, issue
+the exported graph under ONNX Runtime at one thread (``replicate.planner.OnnxPlanner``, issue
 #29), timed in the same rounds as the frozen model at one thread (its fallback), with its largest
 probability gap to eager (<= 1e-5). The target is judged on that one fixed configuration, the
 one the CNN planner runs by default (not the best of all). Target: the paper's onboard latency
@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from replicate.export import OnnxPlanner, export_onnx
+from replicate.export import export_onnx
 from replicate.model import FootholdNet, optimise_for_inference
 from replicate.paper import LATENCY_MS
-from replicate.planner import CnnPlanner
+from replicate.planner import CnnPlanner, OnnxPlanner
 from replicate.rebalance import merge_levels
 
 TARGET_MS = LATENCY_MS["cnn_per_map"]  # Sec. VII-C, onboard

@@ -57,13 +57,13 @@ from _reference import ReferenceOracle
 from replicate.checkpoint import CHECKPOINT_FORMAT, save_checkpoint
 from replicate.cpu import cpu_model
 from replicate.evaluate import nominal_cell
-from replicate.export import OUTPUT_TOLERANCE, OnnxPlanner, export_onnx
+from replicate.export import OUTPUT_TOLERANCE, export_onnx
 from replicate.foot import BALL, SOFT
 from replicate.maps import grid
 from replicate.model import FootholdNet, optimise_for_inference
 from replicate.paper import LATENCY_MS
 from replicate.paths import data_dir
-from replicate.planner import BaselinePlanner, CnnPlanner, OraclePlanner
+from replicate.planner import BaselinePlanner, CnnPlanner, OnnxPlanner, OraclePlanner
 from replicate.rebalance import merge_levels
 from replicate.terrain import example_patch
 

@@ -15,7 +15,6 @@ from replicate.evaluate import nominal_cell
 from replicate.export import (
     METADATA_KEYS,
     OUTPUT_TOLERANCE,
-    OnnxPlanner,
     _metadata_bytes,
     export_onnx,
     is_current,
@@ -23,7 +22,7 @@ from replicate.export import (
 )
 from replicate.foot import BALL, SOFT
 from replicate.model import FootholdNet, optimise_for_inference
-from replicate.planner import CnnPlanner
+from replicate.planner import CnnPlanner, OnnxPlanner
 from replicate.rebalance import merge_levels
 from replicate.terrain import example_patch
 

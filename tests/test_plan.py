@@ -102,3 +102,45 @@ def test_the_analytic_layer_and_the_planners_refuse_implausible_heights():
         load_planner("astar")
     with pytest.raises(FileNotFoundError, match="no network at"):
         load_planner("cnn", checkpoint="nowhere/best.pt")
+
+
+@needs_network
+def test_the_committed_onnx_file_is_the_export_of_the_committed_network():
+    """load_planner's committed CNN planner reads best.onnx alone (no PyTorch); it may, because
+    that file is the export of the committed best.pt: same weights, class table, height range
+    and calibration, probabilities within the backends' tolerance of the eager network's."""
+    from replicate.backends import OUTPUT_TOLERANCE
+    from replicate.export import is_current, probability_gap
+    from replicate.planner import CnnPlanner, OnnxPlanner
+
+    eager = CnnPlanner.from_checkpoint(default_network(), backend="eager")
+    committed = load_planner("cnn")
+    assert isinstance(committed, OnnxPlanner)
+    assert committed.path == default_network().with_suffix(".onnx")
+    assert is_current(committed.path, eager)
+    assert probability_gap(committed, eager) <= OUTPUT_TOLERANCE
+    patch = _patch(3)
+    for leg in ("LF", "RH"):
+        mine = committed.plan(patch, (20, 20), SOFT, leg)
+        theirs = eager.plan(patch, (20, 20), SOFT, leg)
+        assert mine.index == theirs.index and mine.cost == pytest.approx(theirs.cost, abs=1e-5)
+    # A backend asked for by name goes through the checkpoint, as for any other network.
+    assert load_planner("cnn", backend="eager").backend == "eager"
+
+
+@needs_network
+def test_the_committed_cnn_planner_loads_and_plans_without_pytorch():
+    code = (
+        "import sys, numpy as np\n"
+        "from replicate.foot import FootShape\n"
+        "from replicate.planner import load_planner\n"
+        "from replicate.terrain import example_patch\n"
+        "patch = example_patch(np.random.default_rng(0), hip_height=0.54)\n"
+        "choice = load_planner('cnn').plan(patch, (20, 20), FootShape(0.0, 0.0))\n"
+        "assert choice.feasible\n"
+        "print('torch' in sys.modules)\n"
+    )
+    command = [sys.executable, "-c", code]
+    run = subprocess.run(command, capture_output=True, text=True, cwd=project_root(), timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "False"

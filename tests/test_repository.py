@@ -440,3 +440,86 @@ def test_the_cnn_planning_table_is_its_committed_runs(monkeypatch):
     assert {r["variant"] for r in runs} <= set(module.VARIANTS)
     assert len({(r["variant"], r["seed"]) for r in runs}) == len(runs)
     assert all(len(r["model_sha256"]) == 64 and set(r["rules"]) == set(module.RULES) for r in runs)
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """Module -> the package's modules it imports, at the top or inside a function (importing
+    ``a.b.c`` imports the packages ``a`` and ``a.b`` too, but for a module's own packages)."""
+    import ast
+
+    src = ROOT / "src"
+    modules = {}
+    for path in (src / "replicate").rglob("*.py"):
+        parts = list(path.relative_to(src).with_suffix("").parts)
+        modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+
+    def resolve(name: str) -> str | None:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph: dict[str, set[str]] = {name: set() for name in modules}
+    for name, path in modules.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                targets = [f"{node.module}.{alias.name}" for alias in node.names]
+            else:
+                continue
+            for target in targets:
+                found = resolve(target) if target.startswith("replicate") else None
+                if found is None or found == name:
+                    continue
+                graph[name].add(found)
+                pieces = found.split(".")
+                for k in range(1, len(pieces)):
+                    package = ".".join(pieces[:k])
+                    if package in modules and not name.startswith(package + "."):
+                        graph[name].add(package)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_two_modules_import_each_other():
+    """Issue 40: no module of the package imports another that imports it back, directly or
+    through others, at the top or inside a function."""
+    assert _cycles(_import_graph()) == []
+    # The check sees a cycle where there is one, a function-level import included.
+    graph = _import_graph()
+    graph["replicate.backends"].add("replicate.export")
+    assert ["replicate.backends", "replicate.export"] in _cycles(graph)

@@ -17,10 +17,10 @@ before the key plan with the default), the monotone map of the ``"calibrated"`` 
 the weights it was exported from (``model_sha256``, :func:`replicate.checkpoint.state_digest`),
 which tells a stale file.
 
-Planning from it needs neither the training code nor PyTorch's model code::
+Planning from it needs neither the training code nor PyTorch::
 
-    from replicate.export import OnnxPlanner
-    planner = OnnxPlanner("data/default/model/best.onnx")
+    from replicate.planner import OnnxPlanner
+    planner = OnnxPlanner("figures/default/network/best.onnx")
     choice = planner.plan(elevation, nominal, foot, leg="LF")   # as CnnPlanner.plan
 
 which does what :class:`replicate.planner.CnnPlanner` does with ``best.pt`` (the same inputs'
@@ -30,15 +30,16 @@ smoothing, the distance term and the argmin): its cost maps equal the eager netw
 network, heights are clipped to ``height_range`` and missing cells are filled with the map's
 median of the valid ones.
 
-The CNN planner's backends (:data:`BACKENDS`, ``CnnPlanner.from_checkpoint(path, backend=...)``):
-ONNX Runtime by default (:func:`onnx_planner`: the fastest path whose probabilities stay within
-:data:`OUTPUT_TOLERANCE` of the eager network's; environment.md, "Planning latency"), the frozen
-TorchScript graph as its fallback and the speed reference, the eager network as the reference
-for the outputs.
+The CNN planner's backends (:data:`replicate.backends.BACKENDS`,
+``CnnPlanner.from_checkpoint(path, backend=...)``): ONNX Runtime by default
+(:func:`replicate.planner.onnx_planner`, which exports through this module: the fastest path
+whose probabilities stay within :data:`OUTPUT_TOLERANCE` of the eager network's; environment.md,
+"Planning latency"), the frozen TorchScript graph as its fallback and the speed reference, the
+eager network as the reference for the outputs.
 
 The metadata is written without the ``onnx`` package (appended protobuf fields of the ModelProto,
-:func:`_metadata_bytes`) and read back without it (:func:`read_metadata`); the export itself
-needs ``onnx`` (PyTorch's exporter), running the graph ``onnxruntime``, both regular
+:func:`_metadata_bytes`) and read back without it (:func:`replicate.backends.read_metadata`); the
+export itself needs ``onnx`` (PyTorch's exporter), running the graph ``onnxruntime``, both regular
 dependencies.
 """
 
@@ -53,11 +54,20 @@ from typing import Any
 import numpy as np
 import torch
 
-from replicate.checkpoint import state_digest
-from replicate.monotone import MonotoneMap
-from replicate.planner import CnnPlanner
-from replicate.rebalance import ClassTable
+from replicate.backends import (
+    BACKENDS,
+    COST_RULES,
+    METADATA_KEYS,
+    ONNX_FORMAT,
+    OUTPUT_TOLERANCE,
+    check_backend,
+    checkpoint_settings,
+    read_metadata,
+)
+from replicate.checkpoint import load_checkpoint, model_from_checkpoint, state_digest
+from replicate.cost import ALPHA_D, SMOOTHING
 from replicate.storage import atomic_write
+from replicate.terrain import example_patch
 
 __all__ = [
     "BACKENDS",
@@ -65,40 +75,16 @@ __all__ = [
     "ONNX_FORMAT",
     "ONNX_OPSET",
     "OUTPUT_TOLERANCE",
-    "OnnxPlanner",
     "check_backend",
     "export_onnx",
     "is_current",
     "onnx_available",
-    "onnx_planner",
     "probability_gap",
     "read_metadata",
 ]
 
 #: The opset the graph is exported with (ONNX Runtime 1.x runs it).
 ONNX_OPSET = 17
-#: The file's format tag (``metadata["format"]``).
-ONNX_FORMAT = "replicate.FootholdNet.onnx/1"
-#: The metadata keys every export carries.
-METADATA_KEYS = (
-    "format",
-    "class_table",
-    "height_range",
-    "normalisation",
-    "patch_cells",
-    "resolution",
-    "alpha_d",
-    "smoothing",
-    "cost_rule",
-    "calibration",
-    "model_sha256",
-    "inputs",
-    "outputs",
-)
-#: The CNN planner's backends, the default first (:meth:`CnnPlanner.from_checkpoint`).
-BACKENDS = ("onnxruntime", "torchscript", "eager")
-#: A backend stands in for the eager network when its probabilities stay this close to eager's.
-OUTPUT_TOLERANCE = 1e-5
 
 
 class _Probabilities(torch.nn.Module):
@@ -132,50 +118,6 @@ def _metadata_bytes(metadata: dict[str, str]) -> bytes:
     return bytes(out)
 
 
-def _read_varint(data: bytes, pos: int) -> tuple[int, int]:
-    value = shift = 0
-    while True:
-        byte = data[pos]
-        pos += 1
-        value |= (byte & 0x7F) << shift
-        shift += 7
-        if not byte & 0x80:
-            return value, pos
-
-
-def read_metadata(path: str | Path) -> dict[str, Any]:
-    """The metadata of an exported file, each of :data:`METADATA_KEYS` decoded from JSON (no
-    ``onnx`` needed: a scan of the ModelProto's top-level fields)."""
-    data = Path(path).read_bytes()
-    pos, props = 0, {}
-    while pos < len(data):
-        tag, pos = _read_varint(data, pos)
-        field, wire = tag >> 3, tag & 7
-        if wire == 0:
-            _, pos = _read_varint(data, pos)
-        elif wire == 2:
-            length, pos = _read_varint(data, pos)
-            if field == 14:
-                entry, epos, kv = data[pos : pos + length], 0, {}
-                while epos < len(entry):
-                    etag, epos = _read_varint(entry, epos)
-                    n, epos = _read_varint(entry, epos)
-                    kv[etag >> 3] = entry[epos : epos + n].decode()
-                    epos += n
-                props[kv.get(1, "")] = kv.get(2, "")
-            pos += length
-        elif wire == 1:
-            pos += 8
-        elif wire == 5:
-            pos += 4
-        else:
-            raise ValueError(f"{path}: not an ONNX model (protobuf wire type {wire})")
-    if props.get("format") != json.dumps(ONNX_FORMAT):
-        raise ValueError(f"{path}: not a {ONNX_FORMAT} export (metadata {sorted(props)})")
-    # Our keys are JSON; other tools' (e.g. a quantiser's) are kept as they are.
-    return {key: json.loads(v) if key in METADATA_KEYS else v for key, v in props.items()}
-
-
 def onnx_available() -> bool:
     """Whether the export can run: PyTorch's ONNX exporter needs the ``onnx`` package (a regular
     dependency; without it :func:`onnx_planner` still plans from a current file, and falls back
@@ -183,19 +125,23 @@ def onnx_available() -> bool:
     return importlib.util.find_spec("onnx") is not None
 
 
-def export_onnx(checkpoint: str | Path | CnnPlanner, path: str | Path | None = None) -> Path:
-    """Write the network of ``checkpoint`` (a ``best.pt``, or a :class:`CnnPlanner` with its
-    eager network) to ``path`` (default: beside the checkpoint, ``.onnx``) with its metadata;
-    returns the path, written atomically (a temporary file renamed: concurrent exports of the
-    same network leave one whole file). Batch size is dynamic."""
-    if isinstance(checkpoint, CnnPlanner):
+def export_onnx(checkpoint: str | Path | Any, path: str | Path | None = None) -> Path:
+    """Write the network of ``checkpoint`` (a ``best.pt``, or a
+    :class:`~replicate.planner.CnnPlanner` with its eager network) to ``path`` (default: beside
+    the checkpoint, ``.onnx``) with its metadata; returns the path, written atomically (a
+    temporary file renamed: concurrent exports of the same network leave one whole file).
+    Batch size is dynamic. A checkpoint is exported with the selection a planner of it has by
+    default (``alpha_d``, ``smoothing``, 0.02 m cells, the first of
+    :data:`~replicate.backends.COST_RULES`)."""
+    if isinstance(checkpoint, str | Path):
+        planner = _CheckpointNetwork(checkpoint)
+        path = Path(checkpoint).with_suffix(".onnx") if path is None else path
+    else:
         planner = checkpoint
         if path is None:
             raise ValueError("export_onnx needs a path when given a planner")
-    else:
-        planner = CnnPlanner.from_checkpoint(checkpoint, optimise=False)
-        path = Path(checkpoint).with_suffix(".onnx") if path is None else path
-    model = planner.eager if planner.eager is not None else planner.model
+    model = getattr(planner, "eager", None)
+    model = model if model is not None else getattr(planner, "model", None)
     if not isinstance(model, torch.nn.Module) or isinstance(model, torch.jit.ScriptModule):
         raise TypeError("export_onnx needs the planner's eager network (planner.eager)")
     if not onnx_available():
@@ -257,19 +203,7 @@ def export_onnx(checkpoint: str | Path | CnnPlanner, path: str | Path | None = N
     return atomic_write(path, write)
 
 
-def check_backend(backend: str | None, optimise: bool = True) -> str:
-    """The backend asked for: one of :data:`BACKENDS`; ``None`` is the default (the first), or
-    ``"eager"`` when ``optimise`` is False (the older spelling of it)."""
-    if backend is None:
-        return BACKENDS[0] if optimise else "eager"
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; backends are {BACKENDS}")
-    if not optimise and backend != "eager":
-        raise ValueError(f"optimise=False asks for the eager network, not backend {backend!r}")
-    return backend
-
-
-def is_current(path: str | Path, planner: CnnPlanner) -> bool:
+def is_current(path: str | Path, planner: Any) -> bool:
     """Whether ``path`` is an export, in this format, of ``planner``'s eager network (the
     digest of its weights) with its class table and height range: else it is stale."""
     try:
@@ -287,12 +221,11 @@ def is_current(path: str | Path, planner: CnnPlanner) -> bool:
     )
 
 
-def probability_gap(planner: CnnPlanner, reference: CnnPlanner, seed: int = 0) -> float:
+def probability_gap(planner: Any, reference: Any, seed: int = 0) -> float:
     """Largest ``|p - p_reference|`` of two planners' class probabilities on four random maps
     (example patches at hip heights 0.44-0.56 m, clipped to the reference's ``height_range``)
-    and random feet in the trained range ``[-2.4, 2.4]^2``."""
-    from replicate.terrain import example_patch
-
+    and random feet in the trained range ``[-2.4, 2.4]^2``. ``planner``, ``reference``: CNN
+    planners (:class:`~replicate.planner.CnnPlanner`)."""
     rng = np.random.default_rng(seed)
     n = reference.patch_cells
     maps = np.stack([example_patch(rng, n, hip_height=h) for h in (0.44, 0.5, 0.54, 0.56)])
@@ -303,105 +236,18 @@ def probability_gap(planner: CnnPlanner, reference: CnnPlanner, seed: int = 0) -
     return float(np.abs(planner.probabilities(x, f) - reference.probabilities(x, f)).max())
 
 
-def onnx_planner(checkpoint: str | Path, **selection) -> CnnPlanner:
-    """The default CNN planner of a ``best.pt``: :class:`OnnxPlanner` on ``best.onnx`` beside it,
-    exported first (:func:`export_onnx`, atomically) when missing or stale (:func:`is_current`),
-    then checked against the eager network (:func:`probability_gap` <= :data:`OUTPUT_TOLERANCE`).
-    If any of it fails (``onnxruntime`` or ``onnx`` missing or broken, the folder read-only, a
-    larger gap), the frozen TorchScript planner, with a ``RuntimeWarning`` that names the
-    reason. ``selection``: :class:`~replicate.planner.CnnPlanner`'s keywords (``threads`` is the
-    runtime's intra-op threads either way)."""
-    reference = CnnPlanner.from_checkpoint(checkpoint, backend="eager")
-    if reference.calibration is not None:  # the checkpoint's, as the other backends take it
-        selection.setdefault("calibration", reference.calibration)
-    # A bad keyword or value raises here, as on the other backends, not as a fallback.
-    CnnPlanner(reference.model, reference.table, patch_cells=reference.patch_cells, **selection)
-    path = Path(checkpoint).with_suffix(".onnx")
-    try:
-        if not is_current(path, reference):
-            export_onnx(reference, path)
-        planner = OnnxPlanner(path, **selection)
-        gap = probability_gap(planner, reference)
-        if not gap <= OUTPUT_TOLERANCE:
-            raise ValueError(
-                f"its probabilities differ from the eager network's by {gap:.1e} "
-                f"(> {OUTPUT_TOLERANCE:.0e})"
-            )
-    except Exception as err:  # ONNX Runtime's own errors derive from Exception alone
-        warnings.warn(
-            f"{path}: ONNX Runtime cannot plan ({type(err).__name__}: {err}); falling back to "
-            "TorchScript",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-        return CnnPlanner.from_checkpoint(checkpoint, backend="torchscript", **selection)
-    planner.eager = reference.eager
-    return planner
+class _CheckpointNetwork:
+    """What :func:`export_onnx` reads of a ``best.pt``: its eager network and the selection a
+    planner of it has by default (as ``CnnPlanner.from_checkpoint``)."""
 
-
-class OnnxPlanner(CnnPlanner):
-    """:class:`~replicate.planner.CnnPlanner` on an exported ``best.onnx``, run by ONNX Runtime;
-    everything it needs is in the file (:func:`export_onnx`). ``threads``: ONNX Runtime's
-    intra-op threads, one by default (environment.md, "Planning latency"; ``None``: ONNX
-    Runtime's own, one per core). ``eager``: the network it was exported from when known
-    (:func:`onnx_planner` sets it), else ``None``."""
-
-    backend = "onnxruntime"
-
-    def __init__(self, path: str | Path, threads: int | None = 1, **selection) -> None:
-        if threads is not None and (not isinstance(threads, int) or threads < 1):
-            raise ValueError(f"threads must be a positive int or None, got {threads!r}")
-        self.path = Path(path)
-        self.metadata = read_metadata(self.path)
-        self.session = _session(self.path, threads)
-        meta = self.metadata
-        height_range = meta["height_range"]
-        selection.setdefault("height_range", None if height_range is None else tuple(height_range))
-        selection.setdefault("alpha_d", meta["alpha_d"])
-        selection.setdefault("smoothing", meta["smoothing"])
-        selection.setdefault("resolution", meta["resolution"])
-        if "cost_rule" in meta:
-            selection.setdefault("cost_rule", meta["cost_rule"])
-        if meta.get("calibration") is not None:
-            selection.setdefault("calibration", MonotoneMap.from_dict(meta["calibration"]))
-        super().__init__(
-            _NoModel(),
-            ClassTable.from_dict(meta["class_table"]),
-            patch_cells=meta["patch_cells"],
-            threads=None,  # PyTorch does not run here
-            **selection,
-        )
-        self.threads = threads
-
-    def probabilities(self, elevations: np.ndarray, feet: np.ndarray) -> np.ndarray:
-        return self.session.run(["probabilities"], {"elevation": elevations, "foot": feet})[0]
-
-    def __getstate__(self) -> dict[str, Any]:
-        """Pickled and deep-copied (``dataclasses.asdict`` of a walk's config) without the
-        session, which cannot be: it is opened again from the file."""
-        state = self.__dict__.copy()
-        del state["session"]
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self.session = _session(self.path, self.threads)
-
-
-def _session(path: Path, threads: int | None) -> Any:
-    """An ONNX Runtime CPU session on ``path``, ``threads`` intra-op threads (``None``: ONNX
-    Runtime's own, one per core), one inter-op thread, every graph optimisation."""
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = 0 if threads is None else threads
-    options.inter_op_num_threads = 1
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-
-
-class _NoModel(torch.nn.Module):
-    """Stands in for the network of an :class:`OnnxPlanner` (ONNX Runtime runs the graph)."""
-
-    def forward(self, *args: Any) -> torch.Tensor:  # pragma: no cover - never called
-        raise RuntimeError("an OnnxPlanner runs its graph with ONNX Runtime")
+    def __init__(self, path: str | Path) -> None:
+        ckpt = load_checkpoint(path)
+        settings = checkpoint_settings(ckpt, path)
+        self.eager = model_from_checkpoint(ckpt).eval()
+        self.model = self.eager
+        self.table = settings["table"]
+        self.height_range = settings["height_range"]
+        self.calibration = settings["calibration"]
+        self.patch_cells = self.eager.config.patch_cells
+        self.resolution, self.alpha_d, self.smoothing = 0.02, ALPHA_D, SMOOTHING
+        self.cost_rule = COST_RULES[0]

@@ -22,9 +22,9 @@ from typing import Any
 
 import pandas as pd
 
+from replicate.backends import BACKENDS
 from replicate.checkpoint import model_sha256
 from replicate.environ import exit_with_parent, one_thread
-from replicate.export import BACKENDS
 from replicate.sim.feet import FEET, foot_urdf_digest
 from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within
 from replicate.sim.walk import PLANNERS, SIMULATION_VERSION, WalkConfig, run_walk
