@@ -15,10 +15,12 @@ paper in ``docs/deviations.md``:
 - :mod:`replicate.rebalance`: Algorithm 1, SEI (eq. 10), class weights (eq. 12).
 - :mod:`replicate.model`: the foot-conditioned network (Fig. 5).
 - :mod:`replicate.checkpoint`: checkpoint format, save/load, model from checkpoint.
-- :mod:`replicate.train`: training (eq. 11, Table II), single process or torchrun.
+- :mod:`replicate.train`: training (eq. 11, Table II), single process or torchrun; its parts
+  (configuration, batches, loss, distributed run) in :mod:`replicate.training`.
 - :mod:`replicate.evaluate`: class metrics, per-foot RMSE (eq. 13), regret, offline planners.
 - :mod:`replicate.planner`: the CNN, oracle and baseline planners behind one interface.
-- :mod:`replicate.export`: ``best.onnx`` (the network with its class table) and its planner.
+- :mod:`replicate.backends`: how the CNN planner's network runs (below planner and export).
+- :mod:`replicate.export`: ``best.onnx`` (the network with its class table), checked current.
 - :mod:`replicate.plots`: figures: shared helpers and colours, foot, dataset, network, platform.
 - :mod:`replicate.sim`: PyBullet: world, feet, robot, mapping, gait, metrics, walk, experiment.
 - :mod:`replicate.paper`: the paper's published numbers, each cited.

@@ -42,35 +42,52 @@ distributed data parallel: each process takes its own ``patches_per_batch`` patc
 one step sees ``WORLD_SIZE`` times as many; the learning rate is not rescaled), gradients are
 averaged, rank 0 writes the checkpoints and the history, and rank 0's stopping decision is
 broadcast. ``python -m replicate.train --profile paper`` is the entry point.
+
+The parts live in :mod:`replicate.training` (the configuration, the batches, the loss, the
+distributed run); this module is the training loop and re-exports their public names.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
-import functools
 import math
 import os
 import sys
 import time
 import warnings
-from collections.abc import Iterable, Iterator
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from replicate.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint
 from replicate.model import FootholdNet
-from replicate.profiles import Profile, get_profile
+from replicate.profiles import get_profile
 from replicate.progress import progress_bar
-from replicate.rebalance import ClassTable, read_classes
+from replicate.rebalance import read_classes
 from replicate.shards import Dataset
 from replicate.storage import atomic_write, package_versions
+from replicate.training.batches import PatchBatches, random_batches, recalibrate_batchnorm
+from replicate.training.config import (
+    CLASS_WEIGHTINGS,
+    HISTORY_FIELDS,
+    TrainConfig,
+    autocast,
+    default_device,
+    layout,
+    native_bf16,
+    uses_bf16,
+)
+from replicate.training.distributed import (
+    GroupedForward,
+    finish_distributed,
+    grouped_forward,
+    start_distributed,
+)
+from replicate.training.loss import class_weights_for, evaluate_loss, weighted_loss
 
 __all__ = [
     "CLASS_WEIGHTINGS",
@@ -92,267 +109,6 @@ __all__ = [
     "uses_bf16",
     "weighted_loss",
 ]
-
-HISTORY_FIELDS = (
-    "step",
-    "epoch",
-    "train_loss",
-    "val_loss",
-    "val_accuracy",
-    "val_rmse",
-    "lr",
-    "seconds",
-)
-CLASS_WEIGHTINGS = ("eq12", "equal")
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Training settings, named as the :class:`~replicate.profiles.Profile`'s fields (units and
-    reasons there); built from a profile by :meth:`from_profile`."""
-
-    seed: int = 0
-    train_steps: int = 2000  # optimiser steps: the budget
-    patches_per_batch: int = 8
-    feet_per_patch: int = 13  # capped at the feet a patch has
-    learning_rate: float = 1e-3
-    weight_decay: float = 1e-4
-    lr_schedule: str = "cosine"  # warm-up + cosine to zero per step, or "constant"
-    warmup_steps: int = 100
-    validation_every: int = 250  # [steps]
-    validation_patches: int = 150
-    early_stopping_patience: int = 0  # [validations] without improvement; 0 = off
-    train_minutes: float = 0.0  # [min] safety net, 0 = none
-    ordinal_loss: bool = True
-    distance_loss: float = 0.0  # lambda of the expected squared class distance
-    class_weighting: str = "eq12"  # eq. 12's class weights, or "equal"
-    dropout: float = 0.0
-    channels_last: bool = True
-    train_bf16: bool = True  # bf16 autocast where the CPU has native bf16
-
-    @classmethod
-    def from_profile(cls, profile: str | Profile) -> TrainConfig:
-        p = get_profile(profile) if isinstance(profile, str) else profile
-        return cls(**{f.name: getattr(p, f.name) for f in fields(cls)})
-
-    def __post_init__(self) -> None:
-        if self.lr_schedule not in ("cosine", "constant"):
-            raise ValueError(
-                f"lr_schedule must be 'cosine' or 'constant', got {self.lr_schedule!r}"
-            )
-        if self.class_weighting not in CLASS_WEIGHTINGS:
-            raise ValueError(
-                f"class_weighting must be one of {CLASS_WEIGHTINGS}, got {self.class_weighting!r}"
-            )
-        for name in ("train_steps", "patches_per_batch", "feet_per_patch", "validation_every"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.warmup_steps < 0 or self.validation_patches < 1:
-            raise ValueError("warmup_steps must be >= 0 and validation_patches >= 1")
-        if not 0.0 <= self.dropout < 1.0 or self.distance_loss < 0:
-            raise ValueError("dropout must be in [0, 1) and distance_loss >= 0")
-
-
-def default_device() -> torch.device:
-    """CUDA when available, else the CPU."""
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-
-
-@functools.lru_cache(maxsize=1)
-def native_bf16() -> bool:
-    """Whether this CPU has native bf16 arithmetic (AVX512-BF16 or AMX-BF16 in /proc/cpuinfo):
-    only there does bf16 autocast speed training up."""
-    try:
-        flags = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    return " avx512_bf16" in flags or " amx_bf16" in flags
-
-
-def uses_bf16(config: TrainConfig, device: torch.device) -> bool:
-    """Whether training autocasts to bf16: asked for, on the CPU, and the CPU has native bf16."""
-    return config.train_bf16 and device.type == "cpu" and native_bf16()
-
-
-def _autocast(config: TrainConfig, device: torch.device):
-    if uses_bf16(config, device):
-        return torch.autocast("cpu", dtype=torch.bfloat16)
-    return contextlib.nullcontext()
-
-
-# ----------------------------------------------------------------------------- loss
-def weighted_loss(
-    logits: torch.Tensor,
-    target: torch.Tensor,
-    weights: torch.Tensor,
-    ordinal: bool = True,
-    distance: float = 0.0,
-) -> torch.Tensor:
-    """Eq. 11: ``-sum_i w_i log p_i(y_i) / sum_i w_i`` over pixels, ``w_i = w_{y_i}`` (eq. 12),
-    times ``|argmax_i - y_i| + 1`` when ``ordinal``; plus ``distance`` times
-    ``sum_i w_i sum_k p_ik (k - y_i)^2 / sum_i w_i``, the expected squared class distance.
-
-    ``logits`` (B, C, H, W), ``target`` (B, H, W) class indices, ``weights`` (C,).
-    """
-    weighted, total = _loss_terms(logits, target, weights, ordinal, distance)
-    return weighted / total
-
-
-def _loss_terms(
-    logits: torch.Tensor,
-    target: torch.Tensor,
-    weights: torch.Tensor,
-    ordinal: bool,
-    distance: float = 0.0,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """The loss's numerator (eq. 11's ``sum_i w_i (-log p_i(y_i))``, plus the distance term) and
-    its denominator ``sum_i w_i``."""
-    logits = logits.float()
-    log_p = F.log_softmax(logits, dim=1)
-    per_pixel = -log_p.gather(1, target[:, None]).squeeze(1)  # (B, H, W)
-    if distance > 0:
-        k = torch.arange(logits.shape[1], device=logits.device, dtype=logits.dtype)
-        squared = (k[None, :, None, None] - target[:, None].to(logits.dtype)) ** 2
-        per_pixel = per_pixel + distance * (log_p.exp() * squared).sum(dim=1)
-    w = weights[target]
-    if ordinal:
-        w = w * ((logits.argmax(dim=1) - target).abs() + 1).to(w.dtype)
-    return (w * per_pixel).sum(), w.sum()
-
-
-# ----------------------------------------------------------------------------- data
-class PatchBatches:
-    """The patches of one split, each with its rows (one per foot), gathered from the dataset's
-    memory maps batch by batch."""
-
-    def __init__(self, data: Dataset, split: str, table: ClassTable) -> None:
-        self.data = data
-        rows = data.rows(split)
-        patch = np.concatenate([np.asarray(p) for p in data.column("patch_id")])[rows]
-        order = np.lexsort((rows, patch))  # rows of a patch together, in dataset order
-        rows, patch = rows[order], patch[order]
-        count = np.unique(patch, return_counts=True)[1]
-        if len(count) and (count != count[0]).any():
-            raise ValueError(f"the patches of split {split!r} carry different numbers of feet")
-        self.feet = int(count[0]) if len(count) else 0
-        self.groups = rows.reshape(-1, self.feet) if len(count) else np.zeros((0, 0), np.int64)
-        self.lookup = torch.from_numpy(table.lookup.astype(np.int64))
-
-    def __len__(self) -> int:
-        return len(self.groups)
-
-    def batch(
-        self, patches: np.ndarray, feet: np.ndarray | None, device: torch.device
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(elevation (P, 1, 40, 40), feet (P, F, 2), classes (P * F, 40, 40))`` of the
-        patches ``patches`` (indices into :attr:`groups`) with foot columns ``feet (P, F)``
-        (all feet: None), on ``device``."""
-        groups = self.groups[patches]
-        if feet is not None:
-            groups = np.take_along_axis(groups, feet, axis=1)
-        p, f = groups.shape
-        inputs, foot, labels = self.data.gather(groups.ravel())
-        x = torch.from_numpy(inputs[::f].astype(np.float32))[:, None]
-        feet_t = torch.from_numpy(foot).reshape(p, f, 2)
-        y = self.lookup[torch.from_numpy(labels.astype(np.int64))]
-        return x.to(device), feet_t.to(device), y.to(device)
-
-    def epoch_order(self, seed: int, epoch: int) -> np.ndarray:
-        """The patches of an epoch: a permutation drawn from ``(seed, epoch)``."""
-        return np.random.default_rng([seed, 5, epoch]).permutation(len(self))
-
-    def step_feet(self, seed: int, epoch: int, step: int, patches: int, count: int) -> np.ndarray:
-        """The foot columns of a step's patches ``(patches, count)``: all feet in order when
-        ``count`` covers them, else a subset drawn from ``(seed, epoch, step)``."""
-        if count >= self.feet:
-            return np.broadcast_to(np.arange(self.feet), (patches, self.feet))
-        rng = np.random.default_rng([seed, 6, epoch, step])
-        return np.sort(rng.random((patches, self.feet)).argsort(axis=1)[:, :count], axis=1)
-
-
-def evaluate_loss(
-    model: FootholdNet,
-    batches: PatchBatches,
-    patches: np.ndarray,
-    weights: torch.Tensor,
-    config: TrainConfig,
-    device: torch.device,
-    chunk: int = 8,
-) -> tuple[float, float, float]:
-    """Validation loss (as trained: eq. 11 and the distance term, pixel-weighted over the
-    patches' rows), pixel accuracy and eq. 13's RMSE [classes], on ``patches`` with all their
-    feet (every map has the same cells, so eq. 13's mean of map means is the pixel mean)."""
-    model.eval()
-    num = den = correct = total = squared = 0.0
-    with torch.inference_mode(), _autocast(config, device):
-        for start in range(0, len(patches), chunk):
-            x, f, y = batches.batch(patches[start : start + chunk], None, device)
-            logits = model.forward_grouped(_layout(x, config), f)
-            weighted, total_w = _loss_terms(
-                logits, y, weights, config.ordinal_loss, config.distance_loss
-            )
-            num += float(weighted)
-            den += float(total_w)
-            pred = logits.argmax(dim=1)
-            correct += float((pred == y).sum())
-            squared += float(((pred - y).double() ** 2).sum())
-            total += y.numel()
-    return num / max(den, 1e-12), correct / max(total, 1), math.sqrt(squared / max(total, 1))
-
-
-def class_weights_for(config: TrainConfig, eq12: np.ndarray) -> np.ndarray:
-    """The per-class weights training uses: eq. 12's (``class_weighting="eq12"``) or ones."""
-    eq12 = np.asarray(eq12, dtype=np.float64)
-    return np.ones_like(eq12) if config.class_weighting == "equal" else eq12
-
-
-def random_batches(
-    batches: PatchBatches, steps: int, config: TrainConfig, device: torch.device, seed: int = 0
-) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
-    """``steps`` batches ``(elevation, feet)`` of ``config``'s layout (``patches_per_batch``
-    distinct patches x ``feet_per_patch`` feet), drawn from ``seed``, for
-    :func:`recalibrate_batchnorm`."""
-    feet = min(config.feet_per_patch, batches.feet)
-    rng = np.random.default_rng([seed, 8])
-    for step in range(steps):
-        ids = np.sort(rng.choice(len(batches), config.patches_per_batch, replace=False))
-        x, f, _ = batches.batch(ids, batches.step_feet(seed, 0, step, len(ids), feet), device)
-        yield _layout(x, config), f
-
-
-def recalibrate_batchnorm(
-    model: FootholdNet, inputs: Iterable[tuple[torch.Tensor, torch.Tensor]]
-) -> FootholdNet:
-    """Replace every BatchNorm's running statistics of ``model`` (in place) by their average
-    over training-mode forward passes of ``inputs`` (``(elevation (P, 1, 40, 40), feet
-    (P, F, 2))`` batches, :func:`random_batches`), without gradients: population statistics
-    instead of the exponential average over the last steps of training (momentum 0.3)."""
-    norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]
-    momenta = [m.momentum for m in norms]
-    for m in norms:
-        m.reset_running_stats()
-        m.momentum = None  # cumulative average
-    passes = 0
-    model.train()
-    for m in model.modules():  # the statistics of the network as evaluated: no dropout
-        if isinstance(m, torch.nn.Dropout):
-            m.eval()
-    try:
-        with torch.no_grad():
-            for x, f in inputs:
-                model.forward_grouped(x, f)
-                passes += 1
-    finally:
-        for m, momentum in zip(norms, momenta, strict=True):
-            m.momentum = momentum
-        model.eval()
-    if not passes:
-        raise ValueError("recalibrate_batchnorm needs at least one batch")
-    return model
-
-
-def _layout(x: torch.Tensor, config: TrainConfig) -> torch.Tensor:
-    return x.contiguous(memory_format=torch.channels_last) if config.channels_last else x
 
 
 def learning_rate_factor(step: int, config: TrainConfig) -> float:
@@ -376,7 +132,6 @@ def _write_history(path: Path, history: list[dict[str, float]]) -> None:
     atomic_write(path, write)
 
 
-# ----------------------------------------------------------------------------- training
 def stop_reason(step: int, stale: int, elapsed_s: float, config: TrainConfig) -> str | None:
     """Why training ends after (0-based) ``step``, or ``None`` to go on: the step budget
     (``"steps"``), ``early_stopping_patience`` validations without a lower validation RMSE
@@ -450,22 +205,14 @@ def train_step(
     x, f, y = batch
     net.train()
     optimizer.zero_grad(set_to_none=True)
-    with _autocast(config, device):
-        logits = _grouped(net)(_layout(x, config), f)
+    with autocast(config, device):
+        logits = grouped_forward(net)(layout(x, config), f)
     loss = weighted_loss(logits, y, weights, config.ordinal_loss, config.distance_loss)
     if not torch.isfinite(loss):
         raise FloatingPointError(f"non-finite training loss ({float(loss.detach())})")
     loss.backward()
     optimizer.step()
     return loss.detach()
-
-
-def _grouped(net: torch.nn.Module):
-    """``forward_grouped`` of a model or of the model inside DistributedDataParallel (which
-    only synchronises gradients through its own ``forward``)."""
-    if isinstance(net, torch.nn.parallel.DistributedDataParallel):
-        return net  # wraps a _GroupedForward
-    return net.forward_grouped
 
 
 def checkpoint_payload(
@@ -508,7 +255,7 @@ def train(
     stopped (at its last validation). ``stop_after_steps`` ends this call at the first
     validation at or after that many steps (to test resuming). Returns ``best.pt``.
     """
-    world, rank, started = _distributed(device)
+    world, rank, started = start_distributed(device)
     if device is None and world > 1 and torch.cuda.is_available():
         device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
     device = torch.device(device) if device is not None else default_device()
@@ -556,12 +303,12 @@ def train(
     if resume and last_path.exists():
         run = _resume(last_path, identity, model, optimizer, scheduler, device)
         if run.finished:
-            _finish(started)
+            finish_distributed(started)
             return _written(best_path)
     net = model
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(
-            _GroupedForward(model), device_ids=[device.index] if device.type == "cuda" else None
+            GroupedForward(model), device_ids=[device.index] if device.type == "cuda" else None
         )
     base = {
         "format": CHECKPOINT_FORMAT,
@@ -676,7 +423,7 @@ def train(
                 break
     finally:
         bar.close()
-    _finish(started)
+    finish_distributed(started)
     return _written(best_path)
 
 
@@ -684,37 +431,6 @@ def _written(path: Path) -> Path:
     if not path.is_file():
         raise RuntimeError(f"training ended without writing {path}")
     return path
-
-
-class _GroupedForward(torch.nn.Module):
-    """The network's grouped forward as a module's ``forward``, for DistributedDataParallel."""
-
-    def __init__(self, model: FootholdNet) -> None:
-        super().__init__()
-        self.model = model
-
-    def forward(self, x: torch.Tensor, f: torch.Tensor) -> torch.Tensor:
-        return self.model.forward_grouped(x, f)
-
-
-def _distributed(device) -> tuple[int, int, bool]:
-    """``(world size, rank, whether this call started the process group)`` under torchrun."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1:
-        return 1, 0, False
-    dist = torch.distributed
-    if dist.is_initialized():
-        return world, dist.get_rank(), False
-    cuda = torch.cuda.is_available() and (device is None or torch.device(device).type == "cuda")
-    dist.init_process_group("nccl" if cuda else "gloo")
-    return world, dist.get_rank(), True
-
-
-def _finish(started: bool) -> None:
-    if torch.distributed.is_available() and torch.distributed.is_initialized():
-        torch.distributed.barrier()
-        if started:
-            torch.distributed.destroy_process_group()
 
 
 def main(argv: list[str] | None = None) -> int:
