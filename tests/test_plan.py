@@ -75,6 +75,40 @@ def test_the_commands_help_is_plain_text():
     assert "pybullet build time" not in run.stdout + run.stderr
 
 
+@pytest.mark.parametrize(
+    "module",
+    [
+        "replicate.train",
+        "replicate.dataset",
+        "replicate.pipeline",
+        "replicate.study",
+        "replicate.contact",
+        "replicate.cpu",
+    ],
+)
+def test_every_commands_help_is_plain_text(module):
+    """Issue 39: ``--help`` of each of the package's commands names its command, and carries
+    no reStructuredText markup and no simulator banner."""
+    run = subprocess.run(
+        [sys.executable, "-m", module, "--help"],
+        capture_output=True,
+        text=True,
+        cwd=project_root(),
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    assert f"python -m {module}" in run.stdout
+    assert not re.search(r":(func|class|meth|mod|data|attr):`|``", run.stdout)
+    assert "pybullet build time" not in run.stdout + run.stderr
+
+
+def test_plain_text_drops_roles_and_literals():
+    from replicate.cli import plain_text
+
+    text = "see :func:`~replicate.cost.terrain_cost` and ``figures/<profile>/x.csv``"
+    assert plain_text(text) == "see replicate.cost.terrain_cost and figures/<profile>/x.csv"
+
+
 @needs_network
 def test_bad_patches_get_errors_that_name_them(tmp_path):
     missing = np.full((40, 40), np.nan)

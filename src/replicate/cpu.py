@@ -29,6 +29,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from replicate.cli import plain_text
+
 __all__ = [
     "AVX512_CORES",
     "CODE_PATHS",
@@ -137,7 +139,9 @@ def dispatch() -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m replicate.cpu", description=plain_text(__doc__.split("\n\n")[0])
+    )
     parser.add_argument("--env", choices=sorted(CODE_PATHS), help="print a level's settings")
     args = parser.parse_args(argv)
     if args.env:

@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from replicate.cli import plain_text
 from replicate.cost import COEFFICIENT_NAMES, CostNormalisers, fit_terrain
 from replicate.environ import exit_with_parent, one_thread
 from replicate.foot import FLAT, training_feet, unseen_feet
@@ -482,7 +483,7 @@ def write_metadata(
 # ----------------------------------------------------------------------------- CLI
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m replicate.dataset", description=__doc__.split("\n\n")[0]
+        prog="python -m replicate.dataset", description=plain_text(__doc__.split("\n\n")[0])
     )
     parser.add_argument("--profile", default="default")
     parser.add_argument("--workers", type=int, default=None)

@@ -42,6 +42,7 @@ from typing import Any
 from jupyter_client.manager import AsyncKernelManager
 from traitlets import Unicode
 
+from replicate.cli import plain_text
 from replicate.environ import temporary_environ
 from replicate.paths import (
     checkout,
@@ -498,7 +499,7 @@ def summary_lines(
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m replicate.pipeline", description=__doc__.split("\n\n")[0]
+        prog="python -m replicate.pipeline", description=plain_text(__doc__.split("\n\n")[0])
     )
     parser.add_argument("--profile", choices=sorted(PROFILES), default="default")
     group = parser.add_mutually_exclusive_group()

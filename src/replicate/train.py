@@ -64,6 +64,7 @@ import numpy as np
 import torch
 
 from replicate.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint
+from replicate.cli import plain_text
 from replicate.model import FootholdNet
 from replicate.profiles import get_profile
 from replicate.progress import progress_bar
@@ -438,7 +439,9 @@ def main(argv: list[str] | None = None) -> int:
     ``data/P/model`` (also under ``torchrun --nproc_per_node=N -m replicate.train``)."""
     from replicate.paths import data_dir
 
-    parser = argparse.ArgumentParser(prog="python -m replicate.train", description=main.__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m replicate.train", description=plain_text(main.__doc__)
+    )
     parser.add_argument("--profile", default="default")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)

@@ -10,6 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from replicate.cli import plain_text
 from replicate.profiles import PROFILES, get_profile
 
 
@@ -39,7 +40,9 @@ def ray_submit(address: str | None, workers: int | None):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m replicate.contact", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m replicate.contact", description=plain_text(__doc__)
+    )
     parser.add_argument("--profile", choices=sorted(PROFILES), default="grip")
     parser.add_argument("--address", default=None, help="join this Ray cluster (host:port)")
     parser.add_argument("--workers", type=int, default=None, help="local instance's CPUs")
