@@ -15,16 +15,16 @@ import numpy as np
 
 from replicate.cost import CostWeights, cost_from_fit, fit_terrain
 from replicate.foot import FLAT, FootShape
-from replicate.kinematics.collision import (
+from replicate.kinematics.collision_points import leg_collision_points
+from replicate.kinematics.cost import KinematicTerms
+from replicate.kinematics.model import LegKinematics, check_leg, leg_kinematics
+from replicate.kinematics.self_collision import (
     _BROAD_SLACK,
-    _nonzero,
     _point_groups,
-    leg_collision_points,
     primitive_distance,
     self_collision_obstacles,
 )
-from replicate.kinematics.cost import KinematicTerms
-from replicate.kinematics.model import LegKinematics, check_leg, leg_kinematics
+from replicate.kinematics.terrain_collision import _nonzero
 from replicate.kinematics.workspace import workspace_grid
 from replicate.maps import check_elevation, check_resolution, edge_pad, grid, position_cells
 from replicate.planner import OraclePlanner

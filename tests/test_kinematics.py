@@ -387,7 +387,7 @@ def test_self_collision_table_never_hides_a_collision():
     """The joint-space table only prunes: on configurations crowded around the colliding ones
     (within a table cell of them) and around the limits, ``self_collision`` equals the exact
     check on every configuration, without the table."""
-    from replicate.kinematics.collision import TABLE_STEP, _touching, self_collision
+    from replicate.kinematics.self_collision import TABLE_STEP, _touching, self_collision
 
     rng = np.random.default_rng(7)
     for leg in ("LF", "RH"):
@@ -407,7 +407,7 @@ def test_self_collision_table_never_hides_a_collision():
 def test_the_terrain_checks_cell_lookup_is_position_cells():
     """The leg-terrain check's fused lookup rounds and clips as ``maps.position_cells`` does,
     points beyond the map and on half-cell boundaries included."""
-    from replicate.kinematics.collision import _stack_index
+    from replicate.kinematics.terrain_collision import _stack_index
     from replicate.maps import position_cells
 
     rng = np.random.default_rng(3)

@@ -2,7 +2,8 @@
 
 - :mod:`.model`: the Pinocchio model, joint limits, forward and closed-form inverse kinematics;
 - :mod:`.workspace`: the workspace margin K_M (eq. 4) from a signed distance field;
-- :mod:`.collision`: leg-terrain and body collisions (the C_free of eq. 3);
+- :mod:`.collision`: leg-terrain and body collisions (the C_free of eq. 3), gathered from
+  :mod:`.collision_points`, :mod:`.terrain_collision` and :mod:`.self_collision`;
 - :mod:`.cost`: ``kinematic_cost``, J_K on a hip-centred elevation map.
 """
 
