@@ -49,7 +49,7 @@ def hold_standing(client: int, robot, seconds: float, reset: bool = True) -> Non
     import pybullet as pb
 
     from replicate.kinematics import LEGS, standing_pose
-    from replicate.sim.walk import CONTROL_EVERY, TIME_STEP
+    from replicate.sim.walk_config import CONTROL_EVERY, TIME_STEP
 
     q = np.array([standing_pose(leg) for leg in LEGS])
     if reset:

@@ -13,7 +13,7 @@ import pytest
 from conftest import hold_standing
 
 from replicate.kinematics import LEGS
-from replicate.sim import walk, world
+from replicate.sim import walk, walk_config, world
 from replicate.sim.feet import (
     SOFT_HALVES,
     SOFT_SEGMENT,
@@ -60,7 +60,7 @@ def test_feedforward_holds_the_standing_pose_with_tiny_joint_errors(client, foot
 
 
 def test_explicit_springs_are_stable_at_the_time_step():
-    for name, (frequency, damping) in spring_stability(walk.TIME_STEP).items():
+    for name, (frequency, damping) in spring_stability(walk_config.TIME_STEP).items():
         assert frequency < 1.0 and damping < 1.0, name
 
 
@@ -151,9 +151,9 @@ def test_base_rolls_with_a_side_slope_by_the_pose_optimisations_factor():
 def test_the_stall_rule_names_swing_collisions_when_half_the_swings_hit():
     """``walk.stall_reason`` on its own: a stall is less than STUCK_PROGRESS over STUCK_STEPS
     steps, put down to the collisions when half of the last STUCK_STEPS swings hit."""
-    n, still = walk.STUCK_STEPS, [0.5] * (walk.STUCK_STEPS + 1)
+    n, still = walk_config.STUCK_STEPS, [0.5] * (walk_config.STUCK_STEPS + 1)
     assert walk.stall_reason(still[:-1], [True] * n) is None  # too few steps to judge
-    moving = [0.5 + k * walk.STUCK_PROGRESS / n * 1.01 for k in range(n + 1)]
+    moving = [0.5 + k * walk_config.STUCK_PROGRESS / n * 1.01 for k in range(n + 1)]
     assert walk.stall_reason(moving, [True] * n) is None
     half = [k % 2 == 0 for k in range(n)]
     assert "swing collisions in 4 of the last 8" in walk.stall_reason(still, half)
@@ -182,8 +182,8 @@ def test_swing_collisions_are_counted_and_the_feet_do_not_get_over_the_bar():
     x = -world.USER_START + np.arange(301) * r
     h = np.where((x[:, None] > BAR_NEAR) & (x[:, None] < BAR_FAR), BAR_HEIGHT, 0.0)
     h = h * np.ones((301, 151))
-    original = walk._terrain_max
-    walk._terrain_max = lambda patch, start, end: 0.0
+    original = walk.terrain_max_along
+    walk.terrain_max_along = lambda patch, start, end: 0.0
     stops = []
     try:
         for seed in range(5):
@@ -204,7 +204,7 @@ def test_swing_collisions_are_counted_and_the_feet_do_not_get_over_the_bar():
             assert result.stuck or result.fell, (seed, result.stop_reason)
             stops.append(result.stop_reason)
     finally:
-        walk._terrain_max = original
+        walk.terrain_max_along = original
     named = [s for s in stops if s.startswith("stuck") and "swing collisions" in s]
     assert len(named) >= 2, stops
 
@@ -221,18 +221,18 @@ def test_tilt_feedback_turns_the_stance_frame_against_the_error_and_is_clamped()
     error = np.array([0.01, -0.005])  # roll, pitch [rad], in the base frame
     measured = planned @ rpy_matrix(np.array([error[0], error[1], 0.0]))
     feedback = TiltFeedback()
-    dt = walk.CONTROL_EVERY * walk.TIME_STEP
+    dt = walk_config.CONTROL_EVERY * walk_config.TIME_STEP
     assert feedback.dt == dt
     turn = planned.T @ feedback.corrected(planned, measured)
-    expected = -(walk.TILT_GAIN + walk.TILT_INTEGRAL_GAIN * dt) * error
+    expected = -(walk_config.TILT_GAIN + walk_config.TILT_INTEGRAL_GAIN * dt) * error
     np.testing.assert_allclose([turn[2, 1], -turn[2, 0]], expected, rtol=2e-3)
     for _ in range(2000):  # a lasting error: the integral saturates at its clamp
         feedback.corrected(planned, measured)
-    assert np.all(np.abs(feedback.integral) <= walk.TILT_INTEGRAL_LIMIT + 1e-15)
-    assert abs(feedback.integral[0]) == pytest.approx(walk.TILT_INTEGRAL_LIMIT)
+    assert np.all(np.abs(feedback.integral) <= walk_config.TILT_INTEGRAL_LIMIT + 1e-15)
+    assert abs(feedback.integral[0]) == pytest.approx(walk_config.TILT_INTEGRAL_LIMIT)
     caught = planned @ rpy_matrix(np.array([0.3, 0.0, 0.0]))  # a foot caught on an obstacle
     turn = planned.T @ feedback.corrected(planned, caught)
-    assert math.atan2(turn[2, 1], turn[2, 2]) == pytest.approx(-walk.TILT_LIMIT, rel=1e-9)
+    assert math.atan2(turn[2, 1], turn[2, 2]) == pytest.approx(-walk_config.TILT_LIMIT, rel=1e-9)
 
 
 def test_the_fall_rule_names_what_happened_in_its_order():
@@ -250,9 +250,9 @@ def test_the_fall_rule_names_what_happened_in_its_order():
     assert fall_reason(up, level, True, ground, never) is None
     nan = np.array([np.nan, 0.0, 0.6])
     assert fall_reason(nan, level, True, ground, never) == "fell: non-finite state"
-    tilted = np.array([walk.FALL_TILT + 0.01, 0.0, 0.0])
+    tilted = np.array([walk_config.FALL_TILT + 0.01, 0.0, 0.0])
     assert fall_reason(up, tilted, False, ground, never) == "fell: tilt"
-    low = np.array([0.0, 0.0, 0.1 + walk.FALL_HEIGHT - 0.01])
+    low = np.array([0.0, 0.0, 0.1 + walk_config.FALL_HEIGHT - 0.01])
     assert fall_reason(low, level, False, ground, never) is None  # not a checking tick
     assert fall_reason(low, level, True, ground, never) == "fell: base low"
     assert fall_reason(up, level, True, ground, lambda: True) == "fell: body on the ground"

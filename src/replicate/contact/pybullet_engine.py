@@ -2,8 +2,8 @@
 
 The rig (:mod:`replicate.contact.rig`) is loaded from its URDF with a fixed base, the terrain is
 built by :func:`replicate.sim.world.load_terrain` (the walk's heightfield body, friction 1.0),
-and the solver runs as the walk's does: :data:`replicate.sim.walk.TIME_STEP`,
-:data:`replicate.sim.walk.SOLVER_ITERATIONS`, contact points solved once they touch
+and the solver runs as the walk's does: :data:`replicate.sim.walk_config.TIME_STEP`,
+:data:`replicate.sim.walk_config.SOLVER_ITERATIONS`, contact points solved once they touch
 (:data:`replicate.sim.robot.CONTACT_PROCESSING_THRESHOLD`). The foot's links get lateral
 friction ``mu``; Bullet multiplies it by the terrain's 1.0, so the pair's Coulomb coefficient is
 ``mu``. Every joint is torque driven (PyBullet's default velocity motors off); gravity is off,
@@ -18,7 +18,7 @@ import pybullet as pb
 from replicate.contact.rig import Rig
 from replicate.paths import cache_dir
 from replicate.sim.robot import CONTACT_PROCESSING_THRESHOLD
-from replicate.sim.walk import SOLVER_ITERATIONS, TIME_STEP
+from replicate.sim.walk_config import SOLVER_ITERATIONS, TIME_STEP
 from replicate.sim.world import Heightfield, load_terrain
 from replicate.storage import atomic_write_bytes
 

@@ -14,18 +14,21 @@ cells nearest the patch's cell centres (the map grid is world-fixed, so within 1
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet as pb
+from scipy.ndimage import maximum_filter
 
-from replicate.maps import cell_position
+from replicate.maps import cell_position, position_cells
 
 __all__ = [
     "MAX_RAYS",
     "ElevationMap",
     "ElevationMapper",
     "Patch",
+    "terrain_max_along",
 ]
 
 #: PyBullet's limit on rays per ``rayTestBatch`` call.
@@ -171,3 +174,15 @@ class ElevationMap:
         mask = inside_i[:, None] & inside_j[None, :]
         out[mask] = values[mask]
         return Patch(out, (float(centre[0]), float(centre[1])), self.resolution)
+
+
+def terrain_max_along(patch: Patch, start: np.ndarray, end: np.ndarray) -> float:
+    """Highest mapped terrain within 5 cm of the straight swing path (NaN cells ignored)."""
+    s = np.linspace(0.0, 1.0, 25)[:, None]
+    xy = start[:2] + (end[:2] - start[:2]) * s - np.asarray(patch.centre)
+    i, j = position_cells(xy[:, 0], xy[:, 1], patch.heights.shape, patch.resolution)
+    r = math.ceil(0.05 / patch.resolution)
+    heights = np.where(np.isnan(patch.heights), -np.inf, patch.heights)
+    highest = maximum_filter(heights, size=2 * r + 1, mode="nearest")[i, j]
+    finite = highest[np.isfinite(highest)]
+    return float(finite.max()) if finite.size else max(float(start[2]), float(end[2]))

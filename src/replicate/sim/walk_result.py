@@ -15,6 +15,7 @@ from replicate.planner import OraclePlanner
 from replicate.sim import causes, steps
 from replicate.sim.metrics import max_abs_deg, smoothed_over_distance, walk_digest
 from replicate.sim.walk_config import SLIP_COLUMNS, WalkConfig
+from replicate.sim.walk_planning import StepPlan
 from replicate.sim.world import Heightfield
 
 __all__ = [
@@ -22,6 +23,7 @@ __all__ = [
     "WalkRecord",
     "WalkResult",
     "build_result",
+    "foothold_row",
     "footholds_table",
     "slips_table",
     "stance_table",
@@ -256,3 +258,53 @@ def build_result(
         joint_tracking_max_deg=tracking[1],
         events=tuple(record.events),
     )
+
+
+def foothold_row(
+    step: int,
+    leg: str,
+    nominal: np.ndarray,
+    measures: dict[str, Any],
+    plan: StepPlan,
+    touchdown: np.ndarray,
+    contact: bool,
+    sole_contacts: int,
+    t: float,
+) -> dict[str, Any]:
+    """A step's row of the footholds table (:func:`footholds_table`) as the walk records it at
+    touchdown: the nominal foothold (``measures``: its ``offset`` from the hip in the base frame,
+    its step ``fraction`` and workspace ``margin``), the planned foothold and the hip it was
+    planned from, where the sole touched down, PyBullet's contact points there, the exact
+    oracle's cost and the planner's, feasibility, the patch's missing share, whether a contact
+    was felt, the time [s] and the plan's timing [ms]."""
+    offset, fraction, margin = measures["offset"], measures["fraction"], measures["margin"]
+    return {
+        "step": step,
+        "leg": leg,
+        "nominal_x": nominal[0],
+        "nominal_y": nominal[1],
+        "nominal_dx_hip": offset[0],
+        "nominal_dy_hip": offset[1],
+        "nominal_step_fraction": fraction,
+        "nominal_margin_m": margin,
+        "planned_x": plan.foothold[0],
+        "planned_y": plan.foothold[1],
+        "planned_z": plan.foothold[2],
+        "touchdown_x": touchdown[0],
+        "touchdown_y": touchdown[1],
+        "touchdown_z": touchdown[2],
+        "first_contact_x": touchdown[0],
+        "first_contact_y": touchdown[1],
+        "first_contact_z": touchdown[2],
+        "plan_hip_x": plan.hip[0],
+        "plan_hip_y": plan.hip[1],
+        "plan_hip_z": plan.hip[2],
+        "sole_contacts": sole_contacts,
+        "cost": plan.cost,
+        "planner_cost": plan.choice.cost,
+        "feasible": plan.choice.feasible,
+        "patch_missing": plan.patch_missing,
+        "contact": contact,
+        "t": t,
+        **plan.timing,
+    }
