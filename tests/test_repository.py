@@ -523,3 +523,13 @@ def test_no_two_modules_import_each_other():
     graph = _import_graph()
     graph["replicate.backends"].add("replicate.export")
     assert ["replicate.backends", "replicate.export"] in _cycles(graph)
+
+
+def test_no_module_of_the_package_is_over_500_lines():
+    """Issue 40: modules with one job, each under about 500 lines."""
+    long = {
+        str(path.relative_to(ROOT)): n
+        for path in (ROOT / "src" / "replicate").rglob("*.py")
+        if (n := len(path.read_text().splitlines())) > 500
+    }
+    assert not long, f"modules over 500 lines: {long}"

@@ -50,7 +50,7 @@ from replicate.cli import plain_text
 from replicate.cost import COEFFICIENT_NAMES, CostNormalisers, fit_terrain
 from replicate.environ import exit_with_parent, one_thread
 from replicate.foot import FLAT, training_feet, unseen_feet
-from replicate.kinematics.cost import MARGIN_SCALE
+from replicate.kinematics.cost import MARGIN_SCALE, infeasible_shares
 from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LabelSpec
 from replicate.paths import data_dir
 from replicate.profiles import Profile, get_profile
@@ -287,19 +287,9 @@ def build_shard(config: DatasetConfig, name: str, spec: LabelSpec) -> dict[str, 
 
 
 def infeasible_causes(patches: np.ndarray, config: DatasetConfig) -> dict[str, float]:
-    """The share of all cells of ``patches (N, 40, 40)`` that are infeasible for each reason of
-    :meth:`replicate.kinematics.KinematicTerms.reasons` (missing data, outside the workspace,
-    self-collision, leg-terrain collision), and in all."""
-    from replicate.kinematics import kinematic_terms
-
-    totals: dict[str, float] = {}
-    for patch in patches:
-        terms = kinematic_terms(np.asarray(patch, np.float32), config.leg, config.resolution)
-        for reason, mask in terms.reasons().items():
-            totals[reason] = totals.get(reason, 0.0) + float(mask.sum())
-        totals["infeasible"] = totals.get("infeasible", 0.0) + float((~terms.feasible).sum())
-    cells = max(np.size(patches), 1)
-    return {reason: count / cells for reason, count in totals.items()}
+    """The share of all cells of ``patches (N, 40, 40)`` infeasible for each reason, and in all,
+    for the dataset's leg and cell size (:func:`replicate.kinematics.cost.infeasible_shares`)."""
+    return infeasible_shares(patches, config.leg, config.resolution)
 
 
 # ----------------------------------------------------------------------------- workers

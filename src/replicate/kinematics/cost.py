@@ -34,6 +34,7 @@ from replicate.maps import check_elevation, check_resolution, grid
 __all__ = [
     "MARGIN_SCALE",
     "KinematicTerms",
+    "infeasible_shares",
     "kinematic_cost",
     "kinematic_terms",
 ]
@@ -155,3 +156,17 @@ def kinematic_cost(
         Decay length of ``exp(-K_M / margin_scale)`` [m].
     """
     return kinematic_terms(elevation, leg, resolution).cost(margin_scale)
+
+
+def infeasible_shares(patches: np.ndarray, leg: str, resolution: float) -> dict[str, float]:
+    """The share of all cells of ``patches (N, sx, sy)`` that are infeasible for each reason of
+    :meth:`KinematicTerms.reasons` (missing data, outside the workspace, self-collision,
+    leg-terrain collision), and in all (``"infeasible"``)."""
+    totals: dict[str, float] = {}
+    for patch in patches:
+        terms = kinematic_terms(np.asarray(patch, np.float32), leg, resolution)
+        for reason, mask in terms.reasons().items():
+            totals[reason] = totals.get(reason, 0.0) + float(mask.sum())
+        totals["infeasible"] = totals.get("infeasible", 0.0) + float((~terms.feasible).sum())
+    cells = max(np.size(patches), 1)
+    return {reason: count / cells for reason, count in totals.items()}
