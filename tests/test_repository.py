@@ -533,3 +533,43 @@ def test_no_module_of_the_package_is_over_500_lines():
         if (n := len(path.read_text().splitlines())) > 500
     }
     assert not long, f"modules over 500 lines: {long}"
+
+
+#: The package's imports inside a function, each with why it is not at the top (issue 40: no
+#: import inside a function that hides a dependency). (module, function) -> the reason.
+DEFERRED_IMPORTS = {
+    ("replicate/contact/__main__.py", "main"): "the command's --help without PyBullet",
+    ("replicate/contact/__main__.py", "submit"): "Ray and PyTorch only when a survey is run",
+    ("replicate/contact/__main__.py", "ray_submit"): "Ray and PyTorch only when a survey is run",
+    ("replicate/contact/bench.py", "make_bench"): "each engine imported when a bench asks for it",
+    ("replicate/contact/survey.py", "survey_inputs"): "PyTorch, for a profile's network",
+    ("replicate/plan.py", "plan_patch"): "the CNN on NumPy and ONNX Runtime alone",
+    ("replicate/planner/cnn.py", "from_checkpoint"): "PyTorch, when a network is loaded",
+    ("replicate/planner/cnn.py", "onnx_planner"): "PyTorch's exporter, when a file is stale",
+    ("replicate/planner/oracle.py", "from_checkpoint"): "PyTorch's loader, for a checkpoint",
+    ("replicate/study/__main__.py", "main"): "the command's --help without PyTorch",
+}
+
+
+def test_the_package_defers_only_the_imports_it_says_why():
+    import ast
+
+    found = set()
+    for path in (ROOT / "src" / "replicate").rglob("*.py"):
+        for function in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(function, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            for node in ast.walk(function):
+                names = (
+                    [node.module or ""]
+                    if isinstance(node, ast.ImportFrom)
+                    else [a.name for a in node.names]
+                    if isinstance(node, ast.Import)
+                    else []
+                )
+                if any(name.startswith("replicate") for name in names):
+                    found.add((str(path.relative_to(ROOT / "src")), function.name))
+    assert found == set(DEFERRED_IMPORTS), (
+        f"deferred but not listed: {sorted(found - set(DEFERRED_IMPORTS))}; "
+        f"listed but not deferred: {sorted(set(DEFERRED_IMPORTS) - found)}"
+    )

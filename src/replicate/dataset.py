@@ -51,9 +51,11 @@ from replicate.cost import COEFFICIENT_NAMES, CostNormalisers, fit_terrain
 from replicate.environ import exit_with_parent, one_thread
 from replicate.foot import FLAT, training_feet, unseen_feet
 from replicate.kinematics.cost import MARGIN_SCALE, infeasible_shares
+from replicate.kinematics.workspace import workspace_grid
 from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LabelSpec
 from replicate.paths import data_dir
 from replicate.profiles import Profile, get_profile
+from replicate.progress import progress_bar
 from replicate.shards import (
     SPLITS,
     CorruptShard,
@@ -333,7 +335,6 @@ def synthesize(
     or interrupted: a temporary folder is discarded) are built. A corrupt shard raises
     :class:`CorruptShard` with the command that rebuilds it (``rebuild=[name]``).
     """
-    from replicate.progress import progress_bar
 
     out_dir = Path(out_dir) if out_dir is not None else data_dir(config.profile) / "dataset"
     shard_dir = out_dir / "shards"
@@ -399,7 +400,6 @@ def synthesize(
 
 def _warm_task(_: int) -> None:
     """Start-up work of a worker (imports, workspace grid), kept out of throughput timings."""
-    from replicate.kinematics.workspace import workspace_grid
 
     workspace_grid()
 

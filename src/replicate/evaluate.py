@@ -36,7 +36,8 @@ from replicate.cost import (
     terrain_cost,
 )
 from replicate.foot import FootShape
-from replicate.kinematics import kinematic_cost
+from replicate.kinematics import kinematic_cost, leg_kinematics, standing_pose
+from replicate.kinematics.cost import kinematic_terms
 from replicate.maps import position_cell
 from replicate.model import FootholdNet
 from replicate.rebalance import ClassTable
@@ -326,7 +327,6 @@ def near_border_share(
     """Share of chosen cells ``cells (N, 2)`` (one per patch of ``patches (N, H, W)``; -1: no
     choice, left out) whose workspace margin K_M (eq. 4) is below ``within`` [m] or that lie
     outside the workspace: footholds within that distance of its border (LF leg)."""
-    from replicate.kinematics.cost import kinematic_terms
 
     near = [
         not kinematic_terms(patch, "LF", resolution).margin[tuple(cell)] >= within
@@ -340,7 +340,6 @@ def nominal_cell(
     shape: tuple[int, int], leg: str = "LF", resolution: float = 0.02
 ) -> tuple[int, int]:
     """The map cell under the leg's standing foot (SRDF standing pose), the nominal foothold."""
-    from replicate.kinematics import leg_kinematics, standing_pose
 
     kin = leg_kinematics(leg)
     foot = kin.forward(standing_pose(leg)[None])[0] - kin.hip

@@ -23,6 +23,7 @@ import numpy as np
 
 from replicate.cost import CostNormalisers, CostWeights, cost_from_fit, fit_terrain
 from replicate.foot import FLAT, FootShape
+from replicate.kinematics import kinematic_cost
 from replicate.kinematics.cost import MARGIN_SCALE
 
 __all__ = [
@@ -92,7 +93,6 @@ class LabelSpec:
         ``J_K`` does not depend on the foot and the terrain fit only on its footprint: each is
         computed once (per footprint), the fit over each foot's own ``length x width``.
         """
-        from replicate.kinematics import kinematic_cost
 
         j_k = kinematic_cost(patch, leg, resolution, self.margin_scale)
         fits = {}

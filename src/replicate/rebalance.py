@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from replicate.labels import FEASIBLE_LEVELS, INFEASIBLE, LEVELS, MAX_LEVEL, infeasible_share
-from replicate.storage import atomic_write_json
+from replicate.shards import Dataset
+from replicate.storage import atomic_write_json, read_json
 
 __all__ = [
     "CLASSES_FILE",
@@ -274,7 +275,6 @@ def rebalance_dataset(
 ) -> Rebalancing:
     """Merge a dataset's levels into ``n_classes`` classes (Algorithm 1) on its training split,
     weight them (eq. 12) and write ``classes.json`` beside its metadata (atomically)."""
-    from replicate.shards import Dataset
 
     dataset_dir = Path(dataset_dir)
     data = Dataset(dataset_dir)
@@ -293,8 +293,6 @@ def adopt_classes(dataset_dir: str | Path, source_dir: str | Path) -> Path:
     with this dataset's key), so that networks trained on the two predict one set of classes:
     issue 38's wider terrain families are labelled on the paper's scale (``synthesize(...,
     spec=...)``) and classed by the paper's table. Raises when the two label specs differ."""
-    from replicate.shards import Dataset
-    from replicate.storage import read_json
 
     dataset_dir, source_dir = Path(dataset_dir), Path(source_dir)
     data, source = Dataset(dataset_dir), Dataset(source_dir)
@@ -311,7 +309,6 @@ def adopt_classes(dataset_dir: str | Path, source_dir: str | Path) -> Path:
 def read_classes(dataset_dir: str | Path, dataset_config_key: str) -> tuple[ClassTable, np.ndarray]:
     """The class table and weights of ``classes.json``; ``ValueError`` when it belongs to another
     dataset (rerun the rebalancing, notebook 03)."""
-    from replicate.storage import read_json
 
     path = Path(dataset_dir) / CLASSES_FILE
     classes = read_json(path)

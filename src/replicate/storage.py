@@ -17,6 +17,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from replicate.profiles import as_dict
+
 __all__ = [
     "RECORDED_PACKAGES",
     "atomic_write",
@@ -115,7 +117,6 @@ def package_versions() -> dict[str, str]:
 
 def run_metadata(profile: Any, **extra: Any) -> dict[str, Any]:
     """The metadata block of a written file: profile (all fields), seed, package versions."""
-    from replicate.profiles import as_dict
 
     fields = as_dict(profile)
     return {"profile": fields, "seed": fields["seed"], "versions": package_versions(), **extra}

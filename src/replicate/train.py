@@ -66,6 +66,7 @@ import torch
 from replicate.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint
 from replicate.cli import plain_text
 from replicate.model import FootholdNet
+from replicate.paths import data_dir
 from replicate.profiles import get_profile
 from replicate.progress import progress_bar
 from replicate.rebalance import read_classes
@@ -437,7 +438,6 @@ def _written(path: Path) -> Path:
 def main(argv: list[str] | None = None) -> int:
     """``python -m replicate.train --profile P``: train on ``data/P/dataset`` into
     ``data/P/model`` (also under ``torchrun --nproc_per_node=N -m replicate.train``)."""
-    from replicate.paths import data_dir
 
     parser = argparse.ArgumentParser(
         prog="python -m replicate.train", description=plain_text(main.__doc__)

@@ -47,6 +47,10 @@ from replicate.cost import CostWeights, cost_from_fit, fit_terrain
 from replicate.environ import exit_with_parent, one_thread
 from replicate.foot import BALL, FLAT, SOFT, FootShape, get_foot
 from replicate.labels import MAX_LEVEL, LabelSpec
+from replicate.paths import data_dir, dataset_dir, figures_dir
+from replicate.planner import CnnPlanner, OraclePlanner
+from replicate.progress import progress_bar
+from replicate.shards import Dataset
 from replicate.sim.steps import terrain_patch
 from replicate.sim.world import Heightfield, measured_section, platform
 from replicate.storage import atomic_write_bytes
@@ -274,7 +278,6 @@ def survey_sources(profile, dataset: Path) -> tuple[dict[str, np.ndarray], np.nd
     """The survey's patches: ``grip_patches`` test patches of the dataset at ``dataset`` and
     as many platform v3 patches (:func:`platform_patches`); returns them by source and the
     platform patches' hips."""
-    from replicate.shards import Dataset
 
     test, _ = Dataset(dataset).patches("test", profile.grip_patches, {"flat": (0.0, 0.0)})
     plat, hips = platform_patches(profile.grip_patches, profile.seed)
@@ -285,7 +288,6 @@ def survey_tasks(profile, checkpoint: Path, dataset: Path) -> list[_Task]:
     """The survey of ``profile``: :data:`SURVEY_FEET` x ``grip_cells`` cells
     (:func:`draw_cells`, the label spec and network of ``checkpoint``) x the profile's engines
     x its frictions, in that order."""
-    from replicate.planner import CnnPlanner, OraclePlanner
 
     spec = OraclePlanner.from_checkpoint(checkpoint).spec
     network = CnnPlanner.from_checkpoint(checkpoint)
@@ -310,7 +312,6 @@ def survey_inputs(profile) -> tuple[Path, Path]:
     """The network and dataset a profile's survey draws with: a study profile's committed
     network (``platform_network``: :func:`replicate.study.study_checkpoint`) and that profile's
     dataset, or the profile's own ``data/<profile>/model/best.pt`` and dataset."""
-    from replicate.paths import data_dir, dataset_dir
     from replicate.study import study_checkpoint
 
     if profile.platform_network:
@@ -344,7 +345,6 @@ def survey_of_profile(
 
 def cells_path(profile_name: str) -> Path:
     """``figures/<profile>/grip_cells.csv``."""
-    from replicate.paths import figures_dir
 
     return figures_dir(profile_name) / CELLS_TABLE
 
@@ -429,7 +429,6 @@ def run_survey(
     :data:`KEY_COLUMNS`); ``path`` rewritten atomically after each finished cell. ``submit``:
     an alternative executor (Ray's, :mod:`replicate.contact.__main__`) as a function of
     (tasks, on_done); a process pool of ``workers`` by default."""
-    from replicate.progress import progress_bar
 
     path = Path(path)
     stored = _stored(path)

@@ -15,7 +15,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from replicate.kinematics.collision_points import leg_collision_points
-from replicate.kinematics.model import LegKinematics, anymal_c_urdf, leg_kinematics
+from replicate.kinematics.model import (
+    JOINTS,
+    LEGS,
+    LegKinematics,
+    anymal_c_urdf,
+    leg_kinematics,
+    robot_model,
+    standing_pose,
+)
 
 __all__ = [
     "TABLE_STEP",
@@ -51,8 +59,6 @@ def self_collision_obstacles(leg: str) -> Obstacles:
     """The base's shapes and the other legs' shapes at the SRDF standing pose, with the pairs the
     SRDF leaves enabled against ``leg``'s collision points (cached per leg)."""
     import pinocchio as pin
-
-    from replicate.kinematics.model import JOINTS, LEGS, robot_model, standing_pose
 
     model = robot_model()
     geom = pin.buildGeomFromUrdf(model, str(anymal_c_urdf()), pin.GeometryType.COLLISION)

@@ -32,9 +32,10 @@ from replicate.foot import FootShape, get_foot
 from replicate.kinematics import LEGS, leg_kinematics, standing_pose
 from replicate.labels import LabelSpec
 from replicate.maps import grid, mirror_map, position_cell
+from replicate.planner import OraclePlanner
 from replicate.rebalance import ClassTable, default_class_table
 from replicate.sim.walk_checks import spawn_feet
-from replicate.sim.world import Heightfield, measured_section
+from replicate.sim.world import Heightfield, feature_field, measured_section
 
 __all__ = [
     "FEET",
@@ -312,7 +313,6 @@ def nominal_choice_density(
     same draw. ``oracle``: the planner whose
     label spec, class table, ``alpha_d`` and smoothing are used (:class:`~replicate.planner.
     OraclePlanner`'s defaults when None)."""
-    from replicate.planner import OraclePlanner
 
     oracle = oracle or OraclePlanner()
     shapes = [get_foot(f) for f in feet]
@@ -367,8 +367,6 @@ def feature_response(
     per seed), and per foot the exact oracle's smoothed cost there on the class index: at the
     nominal cell, the lowest within 5 cm, on flat ground, and ``gain`` = flat ground minus that
     lowest (positive: the feature rewards the foot). One row per (seed, foot)."""
-    from replicate.planner import OraclePlanner
-    from replicate.sim.world import feature_field
 
     oracle = oracle or OraclePlanner()
     kin = leg_kinematics(leg)

@@ -25,6 +25,7 @@ import pandas as pd
 from replicate.backends import BACKENDS
 from replicate.checkpoint import model_sha256
 from replicate.environ import exit_with_parent, one_thread
+from replicate.progress import progress_bar
 from replicate.sim.feet import FEET, foot_urdf_digest
 from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within
 from replicate.sim.walk import PLANNERS, SIMULATION_VERSION, WalkConfig, run_walk
@@ -333,8 +334,6 @@ def run_platform(
         else:
             todo.append((condition, config, key))
     if todo:
-        from replicate.progress import progress_bar
-
         bar = progress_bar(total=len(todo), desc="platform runs", unit="walk", disable=not progress)
         n = max(1, min(workers or profile.platform_workers, len(todo)))
         # The slowest runs (soft, then flat feet) first, so that no worker is left alone at the end.

@@ -45,6 +45,7 @@ import pandas as pd
 from replicate.checkpoint import save_network
 from replicate.environ import ONE_THREAD
 from replicate.paths import data_dir, figures_dir
+from replicate.progress import progress_bar
 from replicate.sim.experiment import (
     Condition,
     RunFiles,
@@ -63,6 +64,7 @@ from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within, step_means, w
 from replicate.sim.walk import WalkConfig
 from replicate.sim.world import PLATFORM_START
 from replicate.storage import atomic_write_bytes
+from replicate.study.loopback import LOOPBACK, bind_to_loopback, is_loopback
 
 #: The committed table of a study, one row per run, under ``figures/<profile>/``.
 STUDY_TABLE = "study_runs.csv"
@@ -313,8 +315,6 @@ def connect(address: str | None = None, workers: int | None = None) -> None:
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
 
-    from replicate.study.loopback import LOOPBACK, bind_to_loopback, is_loopback
-
     runtime_env = {"env_vars": dict(ONE_THREAD)}
     if address is None:
         bind_to_loopback()
@@ -375,7 +375,6 @@ def run_study(
     """Walk every run of ``profile``'s study not done yet (at most ``limit`` this time) on Ray,
     recording each as it arrives (:func:`record_run`); returns the study. Raises after the
     others are done if a walk raised, naming it."""
-    from replicate.progress import progress_bar
 
     study = collect_study(profile)
     # Seed by seed, so that a study stopped early (or committed partway) has the same seeds in

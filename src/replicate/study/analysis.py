@@ -19,7 +19,7 @@ import pandas as pd
 from scipy import optimize, stats
 
 from replicate.sim.causes import CAUSES
-from replicate.sim.metrics import mean_interval
+from replicate.sim.metrics import difference_interval, mean_interval
 
 __all__ = [
     "MEASURES",
@@ -221,7 +221,6 @@ def t_test_power(effect: float, df: int, alpha: float = 0.05) -> float:
 def against_baseline(table: pd.DataFrame, measure: str = "max_abs_roll_deg") -> pd.DataFrame:
     """Per foot, planner and alpha_d: the planner's mean of ``measure`` minus the baseline's,
     with its 95 % Welch interval (runs as samples)."""
-    from replicate.sim.metrics import difference_interval
 
     rows = []
     for foot, runs in table.groupby("foot"):
