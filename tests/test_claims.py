@@ -129,3 +129,40 @@ def test_a_study_without_trends_or_high_alpha_d_arms_says_so():
     text = render_study({"07_alpha_d_study": {"study": study}})
     assert "changes: not measured (no slope)" in text and "From alpha_d 35 up" not in text
     assert ": ." not in text
+
+
+def test_the_first_notebooks_conclusions_follow_their_numbers():
+    """Issue 39: notebooks 01-04 end with findings written from their own numbers."""
+    from replicate.claims import (
+        render_dataset,
+        render_foot_model,
+        render_rebalancing,
+        render_training,
+    )
+
+    results = copy.deepcopy(_committed("default"))
+    rebalancing = results["03_rebalancing"]["rebalancing"]
+    assert f"into {rebalancing['classes']} classes" in render_rebalancing(results)
+    rebalancing["sei"] = 0.95
+    assert "0.95, higher than Table I's 0.90" in render_rebalancing(results)
+    rebalancing["sei"] = 0.85
+    assert "0.85, lower than Table I's 0.90" in render_rebalancing(results)
+    cross = results["01_foot_model"]["fig4"]["cross_cost"]
+    assert "every foot is lowest at its own choice" in render_foot_model(results)
+    cross["soft"]["ball"] = cross["soft"]["soft"] / 2  # soft fits better at the ball's choice
+    text = render_foot_model(results)
+    assert "of ball and flat feet is lowest at its own choice, of soft feet not" in text
+    dataset = results["02_dataset_synthesis"]["dataset"]
+    assert f"{dataset['patches']:,} patches" in render_dataset(results)
+    training = results["04_training"]["training"]
+    assert "ended by its step budget" in render_training(results)
+    training["stop_reason"] = "time budget"
+    assert "the wall-time safety net" in render_training(results)
+
+
+def test_every_notebook_ends_with_findings_from_its_numbers():
+    for path in sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb")):
+        cells = json.loads(path.read_text())["cells"]
+        last = "".join(cells[-1]["source"])
+        assert cells[-1]["cell_type"] == "code" and "from replicate.claims import" in last, path
+        assert "render_safely(" in last, path

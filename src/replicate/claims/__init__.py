@@ -18,6 +18,12 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from replicate.claims.data import (
+    render_dataset,
+    render_foot_model,
+    render_rebalancing,
+    render_training,
+)
 from replicate.claims.grip import render_grip
 from replicate.claims.network import render_network, render_offline
 from replicate.claims.study import render_study
@@ -29,11 +35,15 @@ __all__ = [
     "FEET",
     "claims_markers",
     "join",
+    "render_dataset",
+    "render_foot_model",
     "render_grip",
     "render_network",
     "render_offline",
+    "render_rebalancing",
     "render_safely",
     "render_study",
+    "render_training",
     "render_walks",
     "side",
     "sides_phrase",
