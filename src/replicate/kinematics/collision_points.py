@@ -56,24 +56,6 @@ def _axis_points(placement, geometry) -> tuple[np.ndarray, float] | None:
     return centre + s[:, None] * axis, radius
 
 
-def _axis_points(placement, geometry) -> tuple[np.ndarray, float] | None:
-    """Points along a primitive's long axis and its radius, in the parent joint's frame."""
-    name = type(geometry).__name__
-    rotation, centre = np.array(placement.rotation), np.array(placement.translation)
-    if name == "Cylinder":
-        axis, half, radius = rotation[:, 2], float(geometry.halfLength), float(geometry.radius)
-    elif name == "Box":
-        halves = np.array(geometry.halfSide)
-        k = int(np.argmax(halves))
-        axis, half = rotation[:, k], float(halves[k])
-        radius = float(np.delete(halves, k).max())
-    else:
-        return None
-    n = max(2, int(np.ceil(2 * half / POINT_SPACING)) + 1)
-    s = np.linspace(-half, half, n)
-    return centre + s[:, None] * axis, radius
-
-
 @functools.lru_cache(maxsize=4)
 def leg_collision_points(leg: str, terrain: bool = True) -> LegCollisionPoints:
     """The collision points of ``leg`` (cached). For the terrain (``terrain=True``) the foot
