@@ -14,7 +14,6 @@ from conftest import ROOT
 
 import replicate.paper
 from replicate.paths import reference_dir, reference_file
-from replicate.profiles import get_profile
 from replicate.results import README_BEGIN, readme_block, render_readme_summary
 
 THIS = Path(__file__).resolve()
@@ -295,43 +294,38 @@ def test_the_full_budget_ablation_table_is_its_committed_runs(monkeypatch):
     assert len({(r["variant"], r["seed"]) for r in runs}) == len(runs)
 
 
-def test_readme_prose_on_the_ablation_is_the_committed_runs():
-    """Every claim of README's sentences on the full-budget ablation (issue 27), against the
-    committed ``figures/default/ablation_train_full.json`` (rewrite them when a rerun fails it)."""
-    import numpy as np
+def test_readme_prose_on_the_ablation_is_written_by_the_committed_runs():
+    """README's sentences on the full-budget ablation (issue 27) are the render of the committed
+    ``figures/default/ablation_train_full.json`` (issue 40), and the words follow the numbers."""
+    import copy
 
-    readme = " ".join((ROOT / "README.md").read_text().split())
-    assert "none brings the test RMSE to 1.2 or every foot below 1.4" in readme
-    assert "The distance term at 0.05 scored the lowest RMSE" in readme
-    assert "the `default` profile now trains with it" in readme
-    assert get_profile("default").distance_loss == 0.05
-    committed = json.loads((ROOT / "figures" / "default" / "ablation_train_full.json").read_text())
-    runs = {}
-    for run in committed["runs"]:
-        runs.setdefault(run["variant"].split(":")[0], {})[run["seed"]] = run
+    from replicate.claims import FILE_CLAIMS, claims_markers, render_ablation
 
-    def mean(variant: str, key: str) -> float:
-        return float(np.mean([r[key] for r in runs[variant].values()]))
+    path, render = FILE_CLAIMS["default"]["ablation"]
+    committed = json.loads((ROOT / path).read_text())
+    block = readme_block((ROOT / "README.md").read_text(), claims_markers("ablation", path))
+    assert block == render(committed)
+    moved = copy.deepcopy(committed)
+    runs = moved["runs"]
 
-    assert all(r["rmse"] > 1.2 for seeds in runs.values() for r in seeds.values())
-    for variant in runs:
-        assert max(mean(variant, "worst_trained_rmse"), mean(variant, "worst_unseen_rmse")) > 1.4
-    default, distance = runs["default"], runs["distance term 0.05"]
-    assert len(default) >= 2 and len(distance) >= 2
-    assert min(runs, key=lambda v: mean(v, "rmse")) == "distance term 0.05"
-    assert max(r["rmse"] for r in distance.values()) < min(r["rmse"] for r in default.values())
-    for key in ("border_error_share", "regret_mean"):
-        assert mean("distance term 0.05", key) < mean("default", key)
-    assert mean("equal class weights", "infeasible_recall") > mean("default", "infeasible_recall")
-    assert mean("equal class weights", "feasible_rmse") > mean("default", "feasible_rmse")
-    recalibrated = runs["default + BatchNorm recalibration (200 batches)"]
-    assert len(recalibrated) >= 2
-    assert all(recalibrated[s]["rmse"] > default[s]["rmse"] for s in recalibrated)
-    labels = committed["labels"]
-    for ramp, variant in (("0.04", "margin ramp 4 cm"), ("0.08", "margin ramp 8 cm")):
-        step = labels[f"margin_scale {ramp}"]["step_to_infeasible_mean"]
-        assert abs(step - labels["default"]["step_to_infeasible_mean"]) < 0.5
-        assert mean(variant, "border_error_share") >= mean("default", "border_error_share")
+    def of(variant: str) -> list[dict]:
+        return [r for r in runs if r["variant"].split(":")[0] == variant]
+
+    recalibrated = of("default + BatchNorm recalibration (200 batches)")
+    defaults = {r["seed"]: r for r in of("default")}
+    recalibrated[0]["rmse"] = defaults[recalibrated[0]["seed"]]["rmse"] - 0.1
+    for run in of("equal class weights"):
+        run["feasible_rmse"] = 0.1
+    for run in of("margin ramp 8 cm"):
+        run["rmse"] = 1.1
+    text = render_ablation(moved, distance_loss=0.01)
+    assert "worse on 1 of 2 seeds" in text
+    assert "and lowered the feasible cells' RMSE" in text
+    assert "margin ramp 8 cm bring the test RMSE to 1.2" in text
+    assert "The margin ramp 8 cm scored the lowest mean test RMSE" in text
+    assert "trains with a distance term of 0.01" not in text  # the best is not a distance term
+    text = render_ablation(committed, distance_loss=0.01)
+    assert "the `default` profile trains with a distance term of 0.01" in text
 
 
 def test_reference_files_are_in_the_repository_and_a_missing_one_is_named(tmp_path, monkeypatch):

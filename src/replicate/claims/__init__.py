@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from replicate.claims.ablation import ABLATION_FILE, render_ablation
 from replicate.claims.data import (
     render_dataset,
     render_foot_model,
@@ -29,12 +30,15 @@ from replicate.claims.network import render_network, render_offline
 from replicate.claims.study import render_study
 from replicate.claims.walks import render_walks
 from replicate.claims.words import FEET, claims_markers, join, render_safely, side, sides_phrase
+from replicate.profiles import get_profile
 
 __all__ = [
     "CLAIMS",
     "FEET",
+    "FILE_CLAIMS",
     "claims_markers",
     "join",
+    "render_ablation",
     "render_dataset",
     "render_foot_model",
     "render_grip",
@@ -60,4 +64,16 @@ CLAIMS: dict[str, dict[str, Callable[[Mapping[str, Any]], str]]] = {
     },
     "study": {"study": render_study},
     "grip": {"grip": render_grip},
+}
+
+
+def _ablation(committed: Mapping[str, Any]) -> str:
+    from_profile = get_profile("default").distance_loss
+    return render_ablation(committed, distance_loss=from_profile)
+
+
+#: profile -> claim blocks rendered from a committed file of their own instead of results.json:
+#: name -> (the file, relative to the repository, render(its JSON)).
+FILE_CLAIMS: dict[str, dict[str, tuple[str, Callable[[Mapping[str, Any]], str]]]] = {
+    "default": {"ablation": (ABLATION_FILE, _ablation)},
 }

@@ -9,7 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from replicate.claims import CLAIMS, claims_markers, render_safely
+from replicate.claims import CLAIMS, FILE_CLAIMS, claims_markers, render_safely
+from replicate.paths import project_root
 from replicate.results.grip import (
     GRIP_PROFILE,
     README_GRIP_BEGIN,
@@ -28,7 +29,7 @@ from replicate.results.summary import (
     README_PROFILE,
     render_readme_summary,
 )
-from replicate.storage import atomic_write_bytes
+from replicate.storage import atomic_write_bytes, read_json
 
 __all__ = [
     "README",
@@ -107,6 +108,8 @@ def readme_blocks(profile: str) -> list[tuple[str, str, Callable[[dict[str, Any]
     source = f"figures/{profile}/results.json"
     for name, render in CLAIMS.get(profile, {}).items():
         blocks.append((*claims_markers(name, source), _claim(render)))
+    for name, (path, render) in FILE_CLAIMS.get(profile, {}).items():
+        blocks.append((*claims_markers(name, path), _file_claim(path, render)))
     return blocks
 
 
@@ -116,3 +119,13 @@ README_BLOCKS: dict[str, tuple[str, str, Callable[[dict[str, Any]], str]]] = {
     README_STUDY_PROFILE: (README_STUDY_BEGIN, README_STUDY_END, render_readme_study),
     GRIP_PROFILE: (README_GRIP_BEGIN, README_GRIP_END, render_readme_grip),
 }
+
+
+def _file_claim(path: str, render: Callable[[dict[str, Any]], str]) -> Callable[[Any], str]:
+    """A claim block rendered from the committed file ``path`` (relative to the repository),
+    whatever results it is handed."""
+
+    def block(_results: Any) -> str:
+        return render_safely(render, read_json(project_root() / path))
+
+    return block
