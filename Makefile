@@ -47,14 +47,17 @@ grip: $(STAMP)
 	$(BIN)/python -m replicate.contact --profile grip $(if $(ADDRESS),--address $(ADDRESS))
 	$(BIN)/python -m replicate.pipeline --profile grip --only 08 --force
 
+## pytest on every core (pytest-xdist; the smoke chain's tests share one run on one worker).
+PYTEST := $(BIN)/python -m pytest -n auto --dist loadgroup
+
 ## ruff, then pytest (includes a smoke-profile papermill run).
 test: $(STAMP) lint
-	$(BIN)/python -m pytest
+	$(PYTEST)
 
 ## The suite on the AMD EPYC's code paths (AVX2: NumPy, OpenBLAS, ATen, MKL, oneDNN), on any CPU
 ## (docs/reliability.md, "Two CPUs"); run it before you stop whenever a test touches a walk.
 test-avx2: $(STAMP) lint
-	env $$($(BIN)/python -m replicate.cpu --env avx2) REPLICATE_CODE_PATHS=avx2 $(BIN)/python -m pytest
+	env $$($(BIN)/python -m replicate.cpu --env avx2) REPLICATE_CODE_PATHS=avx2 $(PYTEST)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -2,12 +2,92 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+
+#: The tests that share the smoke chain's one run (:func:`smoke_chain`): one xdist group, so that
+#: one worker runs it once.
+SMOKE_CHAIN = "smoke_chain"
+
+
+def _rank(item) -> int:
+    group = item.get_closest_marker("xdist_group")
+    if group is None:
+        return 2
+    return 0 if group.args == (SMOKE_CHAIN,) else 1
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """The smoke chain's tests first, then the other groups (tests that share an expensive
+    fixture): the chain's run is the suite's longest, so under ``-n 2`` the other worker takes
+    the rest of the suite beside it. The order is otherwise kept."""
+    items.sort(key=_rank)
+
+
+def copy_project(dest: Path) -> Path:
+    """A project root at ``dest`` with the notebooks and the reference files, nothing else."""
+    shutil.copytree(ROOT / "notebooks", dest / "notebooks")
+    shutil.copytree(ROOT / "reference", dest / "reference")  # notebook 05 reads it
+    (dest / "pyproject.toml").write_text("")
+    return dest
+
+
+@dataclass(frozen=True)
+class ChainRun:
+    """The smoke chain as ``make reproduce PROFILE=smoke`` runs it: its project root, its exit
+    status, and its standard output line by line with each line's arrival (``time.monotonic``)."""
+
+    root: Path
+    returncode: int
+    arrivals: list[tuple[float, str]]
+    stderr: str
+
+    @property
+    def output(self) -> str:
+        return "".join(line for _, line in self.arrivals)
+
+    @property
+    def figures(self) -> Path:
+        return self.root / "figures" / "smoke"
+
+    def check(self) -> None:
+        assert self.returncode == 0, self.output + self.stderr
+
+
+@pytest.fixture(scope="session")
+def smoke_chain(tmp_path_factory) -> ChainRun:
+    """Notebooks 01-08 at the smoke profile, once for the session, through the command line as
+    `make reproduce` runs them: its output is a pipe (a CI log) read line by line as it comes,
+    with progress lines every 0.5 s. The kernels capture their processes' output (the platform
+    workers' PyBullet banners), as under `make reproduce`: ipykernel does not when it sees
+    pytest's variable, so the run's environment goes without it."""
+    root = copy_project(tmp_path_factory.mktemp("chain"))
+    env = {**os.environ, "REPLICATE_ROOT": str(root), "REPLICATE_PROGRESS_INTERVAL": "0.5"}
+    for name in ("REPLICATE_PROGRESS", "PYTEST_CURRENT_TEST"):
+        env.pop(name, None)
+    errors_path = root / "stderr.txt"
+    with errors_path.open("wb") as errors:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "replicate.pipeline", "--profile", "smoke"],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=errors,
+        )
+        assert process.stdout is not None
+        arrivals = [(time.monotonic(), raw.decode()) for raw in process.stdout]
+        returncode = process.wait(timeout=60)
+    return ChainRun(root, returncode, arrivals, errors_path.read_text())
 
 
 @pytest.fixture

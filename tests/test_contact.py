@@ -21,9 +21,12 @@ WALK_FEET = ("ball", "flat", "soft")
 
 @pytest.fixture(scope="module")
 def checks():
+    """The bench's analytic checks in both engines, once per module (its tests are one xdist
+    group, so that one worker runs them)."""
     return analytic_checks()
 
 
+@pytest.mark.xdist_group("analytic_checks")
 def test_mujoco_passes_every_analytic_check(checks):
     """Coulomb on a plane (8 directions) and on a 10 deg incline (up and down) for the walk's
     three feet and the cost model's three soles, and the flat soles' tipping, in MuJoCo."""
@@ -33,6 +36,7 @@ def test_mujoco_passes_every_analytic_check(checks):
     assert failed.empty, failed.to_string()
 
 
+@pytest.mark.xdist_group("analytic_checks")
 def test_pybullet_passes_every_analytic_check_of_the_walk_feet(checks):
     walk = checks[(checks.engine == "pybullet") & checks.foot.isin(WALK_FEET)]
     assert len(walk) == 3 * (8 + 2) + 4
@@ -40,12 +44,14 @@ def test_pybullet_passes_every_analytic_check_of_the_walk_feet(checks):
     assert failed.empty, failed.to_string()
 
 
+@pytest.mark.xdist_group("analytic_checks")
 def test_the_engines_agree_on_the_walk_feet(checks):
     agreement = engine_agreement(checks)
     walk = agreement[agreement.foot.isin(WALK_FEET)]
     assert walk.agrees.all(), walk[~walk.agrees].to_string()
 
 
+@pytest.mark.xdist_group("analytic_checks")
 def test_the_checks_expect_what_coulomb_and_statics_say(checks):
     incline = checks[(checks.case == "incline") & (checks.foot == "ball")]
     up = incline[incline.direction == "uphill"].expected.iloc[0]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import base64
 import copy
 import json
-import shutil
 import struct
 from collections.abc import Sequence
 from pathlib import Path
@@ -13,7 +12,7 @@ from pathlib import Path
 import nbformat
 import papermill
 import pytest
-from conftest import ROOT
+from conftest import ROOT, SMOKE_CHAIN, copy_project
 
 from replicate.pipeline import discover_notebooks, run_pipeline
 from replicate.profiles import profile_fields
@@ -79,18 +78,12 @@ def publication_problems(path: Path, machine: Sequence[str]) -> list[str]:
     return problems
 
 
-def _copy_project(dest: Path) -> Path:
-    shutil.copytree(ROOT / "notebooks", dest / "notebooks")
-    shutil.copytree(ROOT / "reference", dest / "reference")  # notebook 05 reads it
-    (dest / "pyproject.toml").write_text("")
-    return dest
-
-
-def test_notebook_01_smoke_run_shows_fig4(tmp_path):
-    root = _copy_project(tmp_path / "a")
+@pytest.mark.xdist_group(SMOKE_CHAIN)
+def test_notebook_01_smoke_run_shows_fig4(smoke_chain, tmp_path):
+    smoke_chain.check()
+    root = smoke_chain.root
     assert discover_notebooks(root)[0].id == "01"
-    run_pipeline("smoke", only=["01"], root=root, progress=False)
-    figures = root / "figures" / "smoke"
+    figures = smoke_chain.figures
     for name in (
         "fig03_foot_soles.png",
         "fig04_cost_maps.png",
@@ -117,22 +110,19 @@ def test_notebook_01_smoke_run_shows_fig4(tmp_path):
     assert merged["01_foot_model"] == numbers and merged["notebook_seconds"]["01_foot_model"] > 0
 
     # Same profile and seed give the same bytes.
-    again = _copy_project(tmp_path / "b")
+    again = copy_project(tmp_path / "b")
     run_pipeline("smoke", only=["01"], root=again, progress=False)
-    for path in sorted(p for p in figures.iterdir() if p.is_file()):  # notebooks/: timings
+    written = sorted(p for p in (again / "figures" / "smoke").iterdir() if p.is_file())
+    assert len(written) > 5
+    for path in written:  # notebooks/: timings
         if path.name not in ("results.json", "results.md"):  # they hold wall times
-            assert path.read_bytes() == (again / "figures" / "smoke" / path.name).read_bytes()
+            assert path.read_bytes() == (figures / path.name).read_bytes(), path.name
 
 
-def test_notebooks_02_to_08_smoke_run_build_train_evaluate_walk_study_and_grip(
-    tmp_path, monkeypatch
-):
-    root = _copy_project(tmp_path)
-    # The kernels capture their processes' output (the platform workers' PyBullet banners), as
-    # under `make reproduce`; ipykernel does not when it sees pytest's variable.
-    monkeypatch.delenv("PYTEST_CURRENT_TEST")
-    run_pipeline("smoke", start="02", root=root, progress=False)
-    figures = root / "figures" / "smoke"
+@pytest.mark.xdist_group(SMOKE_CHAIN)
+def test_notebooks_02_to_08_smoke_run_build_train_evaluate_walk_study_and_grip(smoke_chain):
+    smoke_chain.check()
+    root, figures = smoke_chain.root, smoke_chain.figures
     dataset = json.loads((figures / "02_dataset_synthesis.json").read_text())["dataset"]
     assert dataset["labelled_maps_per_second"] > 0
     assert 0.2 < dataset["infeasible_fraction"] < 0.95
@@ -197,18 +187,17 @@ def test_notebooks_02_to_08_smoke_run_build_train_evaluate_walk_study_and_grip(
     assert study["stale"] == 0 and (figures / "alpha_d_study.png").stat().st_size > 10_000
     assert len(list((figures / "study_footholds").glob("*.csv.gz"))) == 9
     assert {(r["foot"], r["planner"]) for r in study["summary"]} == conditions
-    # Notebook 08: the bench's analytic checks, the survey (8 feet x 2 cells x 2 engines x 2 mu)
+    # Notebook 08: the bench's analytic checks, the survey (8 feet x 2 cells x 2 engines x 1 mu)
     # and the smoke chain's own walks as a tiny grip study (one mu: no friction axis).
     grip = json.loads((figures / "08_grip.json").read_text())
     assert grip["checks"]["checks"] == 136 and grip["checks"]["cases"] == 68
-    assert grip["survey"]["benchings"] == 8 * 2 * 2 * 2
-    assert len(grip["survey"]["correlations"]) == 8 * 2 * 2 * 4
+    assert grip["survey"]["benchings"] == 8 * 2 * 2 * 1
+    assert len(grip["survey"]["correlations"]) == 8 * 2 * 1 * 4
     assert grip["study"]["profile"] == "smoke" and grip["study"]["walks"] == 9
     assert {d["friction"] for d in grip["study"]["differences"]} == {0.8}
     assert (figures / "grip_against_je.png").stat().st_size > 10_000
     assert (figures / "grip_checks.md").read_text().startswith("# The grip bench")
-    # results.md reports only keys that results.json holds (01 runs in its own test).
-    run_pipeline("smoke", only=["01"], root=root, progress=False)
+    # results.md reports only keys that results.json holds.
     merged = json.loads((figures / "results.json").read_text())
     for key in report_keys():
         lookup(merged, key)  # KeyError names the missing key

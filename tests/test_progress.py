@@ -7,13 +7,10 @@ import io
 import json
 import os
 import re
-import subprocess
-import sys
 import time
 
 import pytest
-from conftest import ROOT
-from test_notebooks import _copy_project
+from conftest import SMOKE_CHAIN
 from test_pipeline import _notebook
 
 from replicate.pipeline import KernelStderr, run_pipeline
@@ -86,9 +83,12 @@ def test_plain_bar_rate_follows_the_steps_when_the_heartbeat_prints(monkeypatch,
         time.sleep(0.1)
         bar.update()
     slow = 40 / (time.monotonic() - start)
-    lines = capsys.readouterr().err.splitlines()
+    # This bar's lines only: a bar another test left open may still beat into this capture.
+    lines = [s for s in capsys.readouterr().err.splitlines() if "training:" in s]
     bar.close()
-    value, unit = RATE.search(lines[-1]).groups()
+    match = RATE.search(lines[-1]) if lines else None
+    assert match, lines[-4:]
+    value, unit = match.groups()
     shown = float(value) if unit == "step/s" else 1 / float(value)
     assert shown == pytest.approx(slow, rel=0.35), lines[-4:]
 
@@ -191,28 +191,13 @@ def test_runner_forwards_the_kernels_progress_lines_and_warnings(tmp_path, monke
     assert not any("01_bar |" in line for line in logs)
 
 
-def test_make_reproduce_shows_live_training_progress_and_ends_with_the_table(tmp_path):
-    """The smoke pipeline's notebooks 02-04 through the command line, as `make reproduce` runs
-    it: its output is a pipe (a CI log), read line by line as it comes."""
-    root = _copy_project(tmp_path)
-    env = {**os.environ, "REPLICATE_ROOT": str(root), "REPLICATE_PROGRESS_INTERVAL": "0.5"}
-    env.pop("REPLICATE_PROGRESS", None)
-    command = [sys.executable, "-m", "replicate.pipeline", "--profile", "smoke"]
-    errors = (tmp_path / "stderr.txt").open("wb")
-    process = subprocess.Popen(
-        [*command, "--only", "02", "03", "04"],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=errors,
-    )
-    arrivals: list[tuple[float, str]] = []
-    assert process.stdout is not None
-    for raw in process.stdout:  # bytes: any carriage return stays visible
-        arrivals.append((time.monotonic(), raw.decode()))
-    errors.close()
-    output = "".join(line for _, line in arrivals)
-    assert process.wait(timeout=300) == 0, output + (tmp_path / "stderr.txt").read_text()
+@pytest.mark.xdist_group(SMOKE_CHAIN)
+def test_make_reproduce_shows_live_training_progress_and_ends_with_the_table(smoke_chain):
+    """The smoke chain through the command line, as `make reproduce` runs it (the session's one
+    run, :func:`conftest.smoke_chain`): its output is a pipe (a CI log), read line by line as it
+    comes."""
+    smoke_chain.check()
+    arrivals, output = smoke_chain.arrivals, smoke_chain.output
     assert "\r" not in output
 
     training = [(t, s) for t, s in arrivals if s.startswith("[smoke] 04_training |")]

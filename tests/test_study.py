@@ -40,12 +40,13 @@ from replicate.study.analysis import detectable_difference
 from replicate.study.loopback import is_loopback, ray_arguments
 
 #: A tiny study: ball feet, the two planners that need no network, two seeds, no sweep (4 walks
-#: of 0.3 m), as the CLI's overrides and as a profile.
+#: of 0.15 m), as the CLI's overrides and as a profile.
 TINY = {
     "platform_feet": "ball",
     "platform_planners": "oracle,baseline",
     "platform_seeds": 2,
     "platform_alpha_d_sweep": "",
+    "platform_distance": 0.15,
 }
 TINY_ARGS = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]
 

@@ -146,12 +146,13 @@ SMOKE = replace(
     platform_feet="ball,soft,flat",
     platform_planners="cnn,baseline",
     platform_seeds=1,
-    platform_distance=0.3,
+    platform_distance=0.2,
     platform_alpha_d_sweep="70",
     platform_sweep_seeds=1,
     study_profile="smoke",  # notebook 07 draws the smoke chain's own runs: a tiny study
     grip_cells=2,
     grip_patches=3,
+    grip_frictions="0.4",  # one mu: the bench's friction axis is the default profile's
     grip_profile="smoke",  # notebook 08 draws the smoke chain's own runs as a tiny grip study
 )
 #: The alpha_d study (replicate.study, ``make study``): notebook 06's conditions at six alpha_d

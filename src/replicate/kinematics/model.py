@@ -64,8 +64,10 @@ FRONT_HFE_LIMITS = (-1.2, 1.4)
 FRONT_KFE_LIMITS = (-2.4, 0.0)
 
 
+@functools.lru_cache(maxsize=1)
 def anymal_c_urdf() -> Path:
-    """Path of ANYmal C's URDF inside the installed ``example-robot-data`` package."""
+    """Path of ANYmal C's URDF inside the installed ``example-robot-data`` package (looked up
+    once per process: the lookup reads the package's whole file list)."""
     try:
         dist = metadata.distribution("example-robot-data")
     except metadata.PackageNotFoundError:

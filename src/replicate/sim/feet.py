@@ -29,6 +29,7 @@ made absolute so that the GUI shows the robot. Nothing is ever hand-edited.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import xml.etree.ElementTree as ET
@@ -350,7 +351,14 @@ def foot_urdf_digest(foot: str) -> str:
     Part of every platform run's key, so that a run keyed on one machine is found on another."""
     if foot not in FEET:
         raise ValueError(f"unknown foot {foot!r}; the simulation has {FEET}")
-    variant = _variant(anymal_c_urdf().read_text(), foot, Path("/example-robot-data-share"))
+    return _digest(anymal_c_urdf(), foot)
+
+
+@functools.cache
+def _digest(source: Path, foot: str) -> str:
+    """:func:`foot_urdf_digest` of the URDF at ``source``, once per process and file (every run's
+    key asks for it: a study's 780 keys took a minute)."""
+    variant = _variant(source.read_text(), foot, Path("/example-robot-data-share"))
     return hashlib.sha256(variant).hexdigest()[:12]
 
 
