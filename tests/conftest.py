@@ -71,6 +71,15 @@ def smoke_chain(tmp_path_factory) -> ChainRun:
     with progress lines every 0.5 s. The kernels capture their processes' output (the platform
     workers' PyBullet banners), as under `make reproduce`: ipykernel does not when it sees
     pytest's variable, so the run's environment goes without it."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # the workers' base folders share this run's
+        ran = tmp_path_factory.getbasetemp().parent / "smoke_chain.ran"
+        try:
+            ran.touch(exist_ok=False)
+        except FileExistsError:
+            pytest.fail(
+                "a second xdist worker starts the smoke chain: its tests must be one group "
+                "(`--dist loadgroup`, pytest-xdist >= 3.9 under pytest 9)"
+            )
     root = copy_project(tmp_path_factory.mktemp("chain"))
     env = {**os.environ, "REPLICATE_ROOT": str(root), "REPLICATE_PROGRESS_INTERVAL": "0.5"}
     for name in ("REPLICATE_PROGRESS", "PYTEST_CURRENT_TEST"):
