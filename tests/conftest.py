@@ -15,6 +15,13 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # One PyTorch thread per xdist worker: a worker per core already fills the machine, and
+    # OpenMP threads that outnumber the cores spin (a 23 s test took 67 s beside the chain).
+    import torch
+
+    torch.set_num_threads(1)
+
 #: The tests that share the smoke chain's one run (:func:`smoke_chain`): one xdist group, so that
 #: one worker runs it once.
 SMOKE_CHAIN = "smoke_chain"

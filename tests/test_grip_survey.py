@@ -231,3 +231,26 @@ def test_arm_measures_are_means_with_t_intervals_per_terrain_friction_foot_and_p
     assert platform.max_abs_roll_deg_high == pytest.approx(5.0 + half)
     flat = out.loc[("flat", 0.3)]
     assert (flat.runs, flat.max_abs_roll_deg, flat.fell_share) == (2, 1.5, 0.0)
+
+
+def test_the_survey_rows_show_the_engines_and_mu_the_survey_ran():
+    """results.md's J_e-grip rows name each (engine, mu) the survey ran, engines in the bench's
+    order and mu from high to low, and no other: a one-mu survey (the smoke profile's) shows no
+    'not run' column; no survey at all reads 'not run'."""
+    from replicate.results.grip import GRIP_ROWS
+
+    render = next(row[2] for row in GRIP_ROWS if row[0].startswith("J_e against slide ratio, ball"))
+    row = {"foot": "ball", "cost": "j_e", "grip": "slide_ratio", "cells": 9}
+    one_mu = [
+        {**row, "engine": e, "mu": 0.4, "rho": -0.5, "rho_low": -0.9, "rho_high": 0.1}
+        for e in ("mujoco", "pybullet")
+    ]
+    assert render(one_mu) == (
+        "pybullet 0.4: -0.50 [-0.90, +0.10]; mujoco 0.4: -0.50 [-0.90, +0.10]"
+    )
+    two_mu = [*one_mu, {**one_mu[0], "mu": 0.8, "rho": float("nan")}]
+    assert render(two_mu).startswith("pybullet 0.4: -0.50") and "mujoco 0.8: n/a (9 cells)" in (
+        render(two_mu)
+    )
+    assert render(two_mu).index("mujoco 0.8") < render(two_mu).index("mujoco 0.4")
+    assert render([]) == "not run"

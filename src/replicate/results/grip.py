@@ -26,7 +26,15 @@ README_GRIP_BEGIN = "<!-- grip:begin (generated from figures/grip/results.json; 
 README_GRIP_END = "<!-- grip:end -->"
 _FEET = ("ball", "flat", "soft")
 _PLANNERS = {"cnn": "ours (CNN)", "oracle": "exact oracle"}
-_SURVEY_COLUMNS = (("pybullet", 0.8), ("pybullet", 0.4), ("mujoco", 0.8), ("mujoco", 0.4))
+_ENGINES = ("pybullet", "mujoco")
+
+
+def _survey_columns(correlations: list[dict[str, Any]]) -> list[tuple[str, float]]:
+    """The (engine, mu) pairs a survey ran (the profile's ``grip_engines`` x ``grip_frictions``),
+    the engines in the bench's order, mu from high to low."""
+    pairs = {(r["engine"], r["mu"]) for r in correlations}
+    rank = {e: k for k, e in enumerate(_ENGINES)}
+    return sorted(pairs, key=lambda p: (rank.get(p[0], len(rank)), p[0], -p[1]))
 
 
 def _defined(*values: Any) -> bool:
@@ -53,10 +61,10 @@ def _checks(checks: dict[str, Any]) -> str:
 def _survey_row(label: str) -> Callable[[list[dict[str, Any]]], str]:
     def render(correlations: list[dict[str, Any]]) -> str:
         cells = []
-        for engine, mu in _SURVEY_COLUMNS:
+        for engine, mu in _survey_columns(correlations):
             row = _find(correlations, label, engine, mu, "j_e", "slide_ratio")
             cells.append(f"{engine} {mu:g}: {_rho(row)}")
-        return "; ".join(cells)
+        return "; ".join(cells) or "not run"
 
     return render
 
@@ -159,6 +167,7 @@ def render_readme_grip(results: dict[str, Any]) -> str:
         "| --- | --- | --- | --- | --- | --- |",
     ]
     differences, outcomes = study["differences"], study["outcomes"]
+    columns = _survey_columns(survey["correlations"])
     for mu in sorted({d["friction"] for d in differences}):
         for foot in _FEET:
             for planner, name in _PLANNERS.items():
@@ -172,13 +181,13 @@ def render_readme_grip(results: dict[str, Any]) -> str:
         "J_e against the slide ratio, Spearman rho [95 % bootstrap] over "
         f"{survey['cells_per_foot']} cells per foot (the premise predicts rho < 0):",
         "",
-        "| foot | " + " | ".join(f"{e} mu {m:g}" for e, m in _SURVEY_COLUMNS) + " |",
-        "| --- | " + " | ".join("---" for _ in _SURVEY_COLUMNS) + " |",
+        "| foot | " + " | ".join(f"{e} mu {m:g}" for e, m in columns) + " |",
+        "| --- | " + " | ".join("---" for _ in columns) + " |",
     ]
     for foot in dict.fromkeys(r["foot"] for r in survey["correlations"]):
         cells = [
             _rho(_find(survey["correlations"], foot, e, m, "j_e", "slide_ratio"))
-            for e, m in _SURVEY_COLUMNS
+            for e, m in columns
         ]
         lines.append(f"| {foot} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
