@@ -13,6 +13,8 @@ PROFILE ?= default
 
 # The stamp is written only when the install finished: a .venv without it (an install that failed
 # or was interrupted), or whose python is not $(PYTHON_NEEDED), is removed and created again.
+# --no-compile: Python compiles what it imports on first use; compiling every installed file was
+# half of a fresh install (241 s with it, 119 s without, on the AMD EPYC; issue 40).
 $(STAMP): pyproject.toml requirements.lock
 	@if [ ! -f $(STAMP) ] || ! $(BIN)/python -c '$(IS_NEEDED)' 2>/dev/null; then \
 	  python=; for p in $(PYTHON_TRIED); do \
@@ -23,7 +25,8 @@ $(STAMP): pyproject.toml requirements.lock
 	      "one: make PYTHON=/path/to/python$(PYTHON_NEEDED)" >&2; exit 1; fi; \
 	  echo "creating $(VENV) with $$python"; rm -rf $(VENV) && $$python -m venv $(VENV) || exit 1; \
 	fi
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c requirements.lock -e ".[dev]"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --no-compile \
+	  -c requirements.lock -e ".[dev]"
 	touch $(STAMP)
 
 ## Run the whole notebook chain with papermill at $(PROFILE) (default: `default`).
