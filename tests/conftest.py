@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from replicate.environ import ONE_THREAD
+
 ROOT = Path(__file__).resolve().parents[1]
 
 if os.environ.get("PYTEST_XDIST_WORKER"):
@@ -89,6 +91,10 @@ def smoke_chain(tmp_path_factory) -> ChainRun:
             )
     root = copy_project(tmp_path_factory.mktemp("chain"))
     env = {**os.environ, "REPLICATE_ROOT": str(root), "REPLICATE_PROGRESS_INTERVAL": "0.5"}
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        # One BLAS / OpenMP thread beside the other workers: notebook 04's 24 steps took 174 s
+        # with two spinning threads on a 2-core machine whose other core ran tests, 26 s alone.
+        env |= ONE_THREAD
     for name in ("REPLICATE_PROGRESS", "PYTEST_CURRENT_TEST"):
         env.pop(name, None)
     errors_path = root / "stderr.txt"
