@@ -14,7 +14,12 @@ PROFILE ?= default
 # The stamp is written only when the install finished: a .venv without it (an install that failed
 # or was interrupted), or whose python is not $(PYTHON_NEEDED), is removed and created again.
 # --no-compile: Python compiles what it imports on first use; compiling every installed file was
-# half of a fresh install (241 s with it, 119 s without, on the AMD EPYC; issue 40).
+# half of a fresh install (241 s with it, 119 s without, on the AMD EPYC; issue 40). That holds
+# only where Python may write its bytecode: with PYTHONDONTWRITEBYTECODE set (as on the CI
+# machines) nothing is ever cached and every process compiles what it imports again (import
+# torch, scipy, pandas, matplotlib: 6.9 s with the cache, 21.6 s without; Ray's agents then miss
+# their 30 s start-up window). The targets below run without it; __pycache__/ is git-ignored.
+unexport PYTHONDONTWRITEBYTECODE
 $(STAMP): pyproject.toml requirements.lock
 	@if [ ! -f $(STAMP) ] || ! $(BIN)/python -c '$(IS_NEEDED)' 2>/dev/null; then \
 	  python=; for p in $(PYTHON_TRIED); do \

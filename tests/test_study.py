@@ -55,6 +55,64 @@ def tiny_profile():
     return get_profile("smoke", **TINY)
 
 
+def test_a_local_ray_start_that_times_out_is_stopped_and_started_again(monkeypatch):
+    """Ray gives its node a fixed 30 s to start and raises a bare Exception after it, leaving
+    that node's processes running (the CI machine, loaded by the suite's other worker): connect
+    stops what that start left (here a child whose command line names Ray's package, as a
+    raylet's does) and starts again, START_TRIES times in all; other errors raise at once."""
+    import ray
+
+    import replicate.study as study
+
+    monkeypatch.setattr(study, "bind_to_loopback", lambda: None)
+    children, calls = [], []
+
+    def init(**kwargs):
+        calls.append(kwargs)
+        children.append(
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    "-c",
+                    "import time; time.sleep(120)",
+                    os.path.dirname(ray.__file__),
+                ]
+            )
+        )
+        if len(calls) < 2:
+            raise Exception("The current node timed out during startup. This could happen ...")
+
+    monkeypatch.setattr(ray, "init", init)
+    with pytest.warns(UserWarning, match=r"did not start within Ray's 30 s.*stopped its 1 "):
+        study.connect(None, 1)
+    assert len(calls) == 2 and calls[0]["address"] == "local" and calls[0]["num_cpus"] == 1
+    assert children[0].wait(timeout=15) is not None  # the first start's process was stopped
+    assert children[1].poll() is None  # the second start's was left running
+    children[1].kill()
+
+    calls.clear()
+
+    def always_late(**kwargs):
+        calls.append(kwargs)
+        raise Exception("The current node timed out during startup.")
+
+    monkeypatch.setattr(ray, "init", always_late)
+    with pytest.warns(UserWarning), pytest.raises(Exception, match="timed out during startup"):
+        study.connect(None, 1)
+    assert len(calls) == study.START_TRIES
+
+    calls.clear()
+
+    def broken(**kwargs):
+        calls.append(kwargs)
+        raise ValueError("bad runtime_env")
+
+    monkeypatch.setattr(ray, "init", broken)
+    with pytest.raises(ValueError, match="bad runtime_env"):
+        study.connect(None, 1)
+    assert len(calls) == 1
+
+
 def test_ray_start_is_pinned_to_loopback_without_dashboard():
     args = ray_arguments(["start", "--head", "--port", "6379"])
     assert "--node-ip-address=127.0.0.1" in args and "--include-dashboard=false" in args

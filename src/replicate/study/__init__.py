@@ -32,9 +32,11 @@ only reads what is committed (:func:`collect_study`).
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import io
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,6 +74,8 @@ STUDY_TABLE = "study_runs.csv"
 FOOTHOLDS_DIR = "study_footholds"
 #: How often Ray reruns a walk whose worker died (a system failure, not an error of the walk).
 RETRIES = 3
+#: How often a local Ray instance is started when it misses Ray's fixed 30 s start-up window.
+START_TRIES = 3
 #: Columns of a run's summary that time the machine, not the walk: they differ between two runs
 #: of one walk (everything else is the same bytes on one machine).
 TIMING_KEYS = (
@@ -318,18 +322,56 @@ def connect(address: str | None = None, workers: int | None = None) -> None:
     runtime_env = {"env_vars": dict(ONE_THREAD)}
     if address is None:
         bind_to_loopback()
-        ray.init(
-            address="local",  # a new instance, even when a cluster of `ray start` is running
-            num_cpus=workers or os.cpu_count() or 1,
-            include_dashboard=False,
-            _node_ip_address=LOOPBACK,
-            log_to_driver=False,
-            runtime_env=runtime_env,
-        )
+        for attempt in range(START_TRIES):
+            try:
+                ray.init(
+                    address="local",  # a new instance, even when a `ray start` cluster runs
+                    num_cpus=workers or os.cpu_count() or 1,
+                    include_dashboard=False,
+                    _node_ip_address=LOOPBACK,
+                    log_to_driver=False,
+                    runtime_env=runtime_env,
+                )
+                return
+            except Exception as err:  # Ray raises a bare Exception when its node is slow
+                if "timed out during startup" not in str(err) or attempt == START_TRIES - 1:
+                    raise
+                stopped = stop_local_ray()
+                warnings.warn(
+                    f"the local Ray instance did not start within Ray's 30 s (a loaded "
+                    f"machine?); stopped its {stopped} processes, starting it again "
+                    f"({attempt + 2} of {START_TRIES})",
+                    stacklevel=2,
+                )
     else:
         if is_loopback(address):
             bind_to_loopback()
         ray.init(address=address, log_to_driver=False, runtime_env=runtime_env)
+
+
+def stop_local_ray() -> int:
+    """Stop the Ray processes this process started (a local instance whose start failed: Ray
+    leaves its GCS, raylet and agents running); returns how many were stopped."""
+    import psutil
+    import ray
+
+    package = os.path.dirname(ray.__file__)
+    mine = []
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if any(package in part for part in child.cmdline()):
+                mine.append(child)
+        except psutil.Error:
+            continue
+    for child in mine:
+        with contextlib.suppress(psutil.Error):
+            child.terminate()
+    _, alive = psutil.wait_procs(mine, timeout=10)
+    for child in alive:
+        with contextlib.suppress(psutil.Error):
+            child.kill()
+    ray.shutdown()
+    return len(mine)
 
 
 def walk_on_ray(
