@@ -395,19 +395,21 @@ def test_a_walk_reports_its_log_footholds_and_summary():
 
 
 def test_fall_detector_fires_when_the_robot_is_pushed_over():
-    walker = walk._Walker(walk.WalkConfig(terrain="flat", foot="ball", planner="baseline"))
-    control = walker._control
+    """A sideways push of 1250 N on the base once it walks (after the 0.5 s settle) throws it
+    over within 3 s; a push that is not 3 finite newtons is refused."""
+    config = walk.WalkConfig(terrain="flat", foot="ball", planner="baseline")
+    times = []
 
-    def push() -> None:
-        control()
-        pb.applyExternalForce(
-            walker.robot.id, -1, [0, 2500.0, 0], [0, 0, 0], pb.LINK_FRAME, walker.client
-        )
+    def push(t: float):
+        times.append(t)
+        return (0.0, 1250.0, 0.0) if t >= walk.SETTLE_TIME else None
 
-    walker._control = push
-    result = walker.run()
+    result = walk.run_walk(config, push=push)
     assert result.fell and result.stop_reason.startswith("fell"), result.stop_reason
     assert result.sim_time_s < 3.0
+    assert np.allclose(np.diff(times), walk.TIME_STEP)  # every physics step, from the start
+    with pytest.raises(ValueError, match="must be 3 finite newtons"):
+        walk.run_walk(config, push=lambda t: (0.0, math.nan, 0.0))
 
 
 def test_platform_experiment_resumes_and_never_reuses_changed_runs(tmp_path):

@@ -78,7 +78,7 @@ from replicate.sim.walk_config import (
     TOUCHDOWN_FORCE,
     WalkConfig,
 )
-from replicate.sim.walk_control import WalkController, base_rotation, unwrap_rpy
+from replicate.sim.walk_control import Push, WalkController, base_rotation, unwrap_rpy
 from replicate.sim.walk_planning import StepPlan, make_planner
 from replicate.sim.walk_result import WalkRecord, WalkResult, build_result, foothold_row
 from replicate.sim.world import as_heightfield
@@ -115,8 +115,9 @@ class _Walker(WalkController):
     """The walk's state machine (one instance per run): a step is the phases :meth:`_shift`,
     :meth:`_plan`, :meth:`_swing`, :meth:`_touchdown` and :meth:`_record`."""
 
-    def __init__(self, config: WalkConfig) -> None:
+    def __init__(self, config: WalkConfig, push: Push | None = None) -> None:
         self.config = config
+        self.push = push
         self.rng = np.random.default_rng(config.seed)
         self.field = as_heightfield(config.terrain, config.resolution, config.terrain_seed)
         jitter = config.start_jitter
@@ -154,7 +155,6 @@ class _Walker(WalkController):
             MIN_SHIFT, config.step_length / (4 * config.speed) - config.swing_duration
         )
 
-    # ----------------------------------------------------------------------------- stepping
     # ----------------------------------------------------------------------------- the walk
     def run(self) -> WalkResult:
         wall = time.perf_counter()
@@ -483,9 +483,14 @@ class _Walker(WalkController):
         )
 
 
-def run_walk(config: WalkConfig) -> WalkResult:
-    """Simulate one walk (see the module docstring); never hangs: time-limited, falls end it."""
-    walker = _Walker(config)
+def run_walk(config: WalkConfig, push: Push | None = None) -> WalkResult:
+    """Simulate one walk (see the module docstring); never hangs: time-limited, falls end it.
+
+    ``push(t)``: an external force on the base at its centre of mass [N, world frame] at each 2 ms
+    physics step, from the simulation's time ``t`` [s] (the settling included), or None for no
+    force at that step (a push-recovery experiment). It is not part of the run's key: walks
+    with a push are not stored by the experiments."""
+    walker = _Walker(config, push)
     try:
         return walker.run()
     finally:

@@ -15,9 +15,11 @@ between the measured and the planned frame in proportion to its load.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pybullet as pb
+from numpy.typing import ArrayLike
 
 from replicate.kinematics.model import LEGS, inverse_legs, standing_pose
 from replicate.kinematics.workspace import workspace_margin
@@ -40,7 +42,10 @@ from replicate.sim.walk_config import (
 )
 from replicate.sim.world import Heightfield, load_terrain
 
-__all__ = ["WalkController", "base_rotation", "unwrap_rpy"]
+__all__ = ["Push", "WalkController", "base_rotation", "unwrap_rpy"]
+
+#: An external force on the base [N, world frame] at a physics step's time [s], or None for none.
+Push = Callable[[float], ArrayLike | None]
 
 
 class WalkController:
@@ -52,6 +57,7 @@ class WalkController:
     config: WalkConfig
     field: Heightfield
     start: np.ndarray
+    push: Push | None = None  # run_walk's push, applied at every physics step
 
     def _start(self) -> None:
         """Connect PyBullet and build the world: the terrain, the ray-cast map with the start area
@@ -129,9 +135,7 @@ class WalkController:
         pose, feet targets) and every foot's loaded stance from the measured state."""
         self.robot.feedforward(self.state, self.q_cmd, self.load)
         for _ in range(round(SETTLE_TIME / TIME_STEP)):
-            self.robot.apply_torques()
-            pb.stepSimulation(physicsClientId=self.client)
-            self.t += TIME_STEP
+            self._physics_step()
         self.state = self.robot.base_state()
         self.origin_x = float(self.state.position[0])
         self.targets = self.robot.foot_positions(self.state)
@@ -142,6 +146,21 @@ class WalkController:
         self.base_pos = self.state.position.copy()
         self.base_rpy = unwrap_rpy(self.state.rpy, 0.0)
         self.base_rotation = base_rotation(self.base_rpy)
+
+    def _physics_step(self) -> None:
+        """One 2 ms physics step: the joint torques, the external push on the base if the walk
+        has one (:func:`~replicate.sim.walk.run_walk`'s ``push``), PyBullet's step."""
+        self.robot.apply_torques()
+        if self.push is not None and (force := self.push(self.t)) is not None:
+            force = np.asarray(force, dtype=float)
+            if force.shape != (3,) or not np.all(np.isfinite(force)):
+                raise ValueError(f"push({self.t:.3f}) must be 3 finite newtons, got {force!r}")
+            position, _ = pb.getBasePositionAndOrientation(self.robot.id, self.client)
+            pb.applyExternalForce(
+                self.robot.id, -1, force.tolist(), position, pb.WORLD_FRAME, self.client
+            )
+        pb.stepSimulation(physicsClientId=self.client)
+        self.t += TIME_STEP
 
     def _simulate(self, seconds: float, update) -> bool:
         """Advance ``seconds``; ``update(tau)`` (tau in [0, 1]) sets the plan at control ticks
@@ -158,9 +177,7 @@ class WalkController:
                     return True
                 if self.control_ticks % CHECK_EVERY == 0:
                     self._monitor()
-            self.robot.apply_torques()
-            pb.stepSimulation(physicsClientId=self.client)
-            self.t += TIME_STEP
+            self._physics_step()
             self.ticks += 1
             if self.ticks % log_every == 0:
                 self._log()
