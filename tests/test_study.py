@@ -113,6 +113,22 @@ def test_a_local_ray_start_that_times_out_is_stopped_and_started_again(monkeypat
     assert len(calls) == 1
 
 
+def test_a_study_table_is_read_from_any_path_and_a_corrupt_one_is_named(tmp_path):
+    """read_table: no table reads as empty, a table reads back (a str path as well as a Path)
+    with its empty cells missing, a ragged or binary file raises naming the file."""
+    missing = tmp_path / "none.csv"
+    assert read_table(missing).empty and read_table(str(missing)).empty
+    path = tmp_path / "study_runs.csv"
+    path.write_text("stem,key,fell_cause\nball_cnn_00,abc,\nball_cnn_01,def,slip\n")
+    table = read_table(str(path))
+    assert table["stem"].tolist() == ["ball_cnn_00", "ball_cnn_01"]
+    assert table["fell_cause"].isna().tolist() == [True, False]
+    for bad in (b"stem,key\na,b,c,d\ne\n", gzip.compress(b"stem,key\n" * 100)):
+        path.write_bytes(bad)
+        with pytest.raises(ValueError, match=r"study_runs.csv is not a readable study table"):
+            read_table(path)
+
+
 def test_ray_start_is_pinned_to_loopback_without_dashboard():
     args = ray_arguments(["start", "--head", "--port", "6379"])
     assert "--node-ip-address=127.0.0.1" in args and "--include-dashboard=false" in args

@@ -186,8 +186,9 @@ class Study:
         return table
 
 
-def read_table(path: Path) -> pd.DataFrame:
+def read_table(path: str | os.PathLike) -> pd.DataFrame:
     """A committed study table (empty when there is none); a corrupt one raises, naming it."""
+    path = Path(path)
     if not path.is_file():
         return pd.DataFrame()
     try:
