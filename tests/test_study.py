@@ -123,7 +123,7 @@ def test_a_study_table_is_read_from_any_path_and_a_corrupt_one_is_named(tmp_path
     table = read_table(str(path))
     assert table["stem"].tolist() == ["ball_cnn_00", "ball_cnn_01"]
     assert table["fell_cause"].isna().tolist() == [True, False]
-    for bad in (b"stem,key\na,b,c,d\ne\n", gzip.compress(b"stem,key\n" * 100)):
+    for bad in (b"stem,key\na,b,c,d\ne\n", gzip.compress(b"stem,key\n" * 100), b""):
         path.write_bytes(bad)
         with pytest.raises(ValueError, match=r"study_runs.csv is not a readable study table"):
             read_table(path)

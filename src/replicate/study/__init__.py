@@ -192,11 +192,14 @@ def read_table(path: str | os.PathLike) -> pd.DataFrame:
     if not path.is_file():
         return pd.DataFrame()
     try:
-        return pd.read_csv(path, keep_default_na=False, na_values=[""])
-    except (pd.errors.ParserError, UnicodeDecodeError, EOFError) as err:
-        raise ValueError(
-            f"{path} is not a readable study table ({err}); restore it from git"
-        ) from None
+        table = pd.read_csv(path, keep_default_na=False, na_values=[""])
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
+        problem = str(err)
+    else:  # pandas reads rows longer than the header as an index: a damaged table
+        if isinstance(table.index, pd.RangeIndex) and {"stem", "key"} <= set(table.columns):
+            return table
+        problem = "rows that do not match its header, or no stem and key columns"
+    raise ValueError(f"{path} is not a readable study table ({problem}); restore it from git")
 
 
 def _bool(value: Any) -> bool:
