@@ -301,16 +301,19 @@ def _loopback(*args: str) -> subprocess.CompletedProcess:
     return done
 
 
-def _start_head(temp_dir: Path, tries: int = 3) -> int:
-    """Start the head node on a free port, on another one when Ray cannot start there (the
-    port found free can be taken before Ray binds it: a race, not the code under test); the
-    last failure raises with Ray's output. Returns the port."""
+def _start_cluster(temp_dir: Path, tries: int = 3) -> int:
+    """Start the head node on a free port and a second node that joins it; start both again
+    (the head on another port) when either fails: the port found free can be taken before Ray
+    binds it, and a node that misses Ray's fixed 30 s to register on a loaded machine fails
+    (races and load, not the code under test). The last failure raises with Ray's output.
+    Returns the head's port."""
     for attempt in range(tries):
         port = _free_port()
         try:
             _loopback(
                 "start", "--head", "--port", str(port), "--num-cpus", "1", f"--temp-dir={temp_dir}"
             )
+            _loopback("start", "--address", f"127.0.0.1:{port}", "--num-cpus", "1")
             return port
         except RuntimeError:
             _stop(temp_dir)
@@ -366,8 +369,7 @@ def test_a_study_on_a_two_node_loopback_cluster_survives_a_killed_worker(tmp_pat
     # 2. Two nodes of one cluster on loopback; the study joins it, one walk's worker is killed.
     temp_dir = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # short: Ray's socket paths
     try:
-        port = _start_head(temp_dir)
-        _loopback("start", "--address", f"127.0.0.1:{port}", "--num-cpus", "1")
+        port = _start_cluster(temp_dir)
         cluster = _cluster(temp_dir)
         assert len([p for p in cluster if "raylet" in Path(f"/proc/{p}/cmdline").read_text()]) >= 2
         addresses = set(_listening(cluster))
