@@ -216,3 +216,69 @@ def test_the_base_height_keeps_the_stance_feet_within_reach():
     assert margin == pytest.approx(worst(base)) and margin >= gait.REACH_MARGIN
     closer = [h for h in high[2] + gait.REACH_OFFSETS if abs(h - high[2]) < abs(base[2] - high[2])]
     assert all(worst(np.array([*high[:2], h])) < gait.REACH_MARGIN for h in closer)
+
+
+def test_a_swing_that_cannot_lift_as_high_as_asked_takes_the_apex_nearest_to_reach():
+    """``gait.reachable_apex`` on a platform walk's case (LF standing 15 cm behind its hip, its
+    foothold 28 cm ahead beyond a hump 4.9 cm above it, base frame): no apex down to half the
+    clearance above the hump keeps the path 1 cm inside the workspace, so the apex is the one
+    whose path comes nearest (the largest smallest margin: the lowest allowed), which the IK
+    follows at every point, not the full apex, whose path the IK cannot follow (the
+    independent reference: ``inverse_legs`` on the path)."""
+    from replicate.kinematics.model import inverse_legs
+    from replicate.kinematics.workspace import workspace_margin
+    from replicate.sim import gait
+    from replicate.sim.robot import BaseState
+
+    start, end = np.array([0.145, 0.155, -0.527]), np.array([0.426, 0.315, -0.479])
+    terrain_max, clearance = -0.478, 0.08
+    base = BaseState(
+        np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3), np.zeros(3), np.zeros(3)
+    )
+    apex = gait.swing_apex(start, end, terrain_max, clearance)
+    chosen = gait.reachable_apex(start, end, apex, terrain_max, base, "LF", clearance)
+
+    def path(top: float) -> np.ndarray:
+        return np.array([gait.swing_point(start, end, top, p) for p in np.linspace(0.1, 0.9, 17)])
+
+    def followed(top: float) -> bool:
+        return bool(inverse_legs(np.repeat(path(top)[None], 4, axis=0))[1][0].all())
+
+    floor = terrain_max + gait.SWING_CLEARANCE_KEPT * clearance
+    margins = {
+        a: float(workspace_margin(path(a), "LF").min())
+        for a in np.arange(apex, floor - 1e-9, -0.01)
+    }
+    assert len(margins) >= 3 and max(margins.values()) < gait.SWING_REACH_MARGIN
+    assert chosen == pytest.approx(max(margins, key=margins.get)) and chosen < apex
+    assert followed(chosen) and not followed(apex)
+
+
+def test_a_target_the_base_lag_puts_out_of_reach_is_commanded_in_the_planned_frame():
+    """``walk_control.leg_joint_targets``: reachable targets go through the IK as they are; a
+    swing target pushed out of reach by its lead falls back to its path; a target out of reach
+    in the measured frame (a base lagging its plan) and within it in the planned frame is
+    commanded there; one out of reach in both stays failed. Against ``inverse_legs``."""
+    from replicate.kinematics.model import inverse_legs
+    from replicate.sim import walk
+    from replicate.sim.walk_control import leg_joint_targets
+
+    planned = walk.standing_feet()
+    q, ok, used = leg_joint_targets(planned, planned)
+    assert ok.all() and np.array_equal(used, planned)
+    assert np.array_equal(q, inverse_legs(planned)[0])
+    local = planned.copy()
+    local[0] += [0.0, 0.0, -0.3]  # LF 30 cm below its standing foot: beyond any reach
+    local[1] += [0.0, 0.0, -0.02]  # RF a little lower: reachable, kept
+    path = planned[2] + [0.02, 0.0, 0.0]
+    local[2] += [0.0, 0.0, -0.3]  # LH, the swing leg, its lead out of reach: its path
+    q, ok, used = leg_joint_targets(local, planned, swinging=2, path=path)
+    assert ok.all()
+    assert np.array_equal(used[[1, 3]], local[[1, 3]]) and np.array_equal(used[2], path)
+    assert np.array_equal(used[0], planned[0])
+    assert np.allclose(q, inverse_legs(used)[0])
+    local[3] += [0.0, 0.0, -0.3]  # RH out of reach in both frames: failed
+    beyond = planned.copy()
+    beyond[3] += [0.0, 0.0, -0.3]
+    q, ok, used = leg_joint_targets(local, beyond, swinging=2, path=path)
+    assert ok.tolist() == [True, True, True, False] and np.isnan(q[3]).all()

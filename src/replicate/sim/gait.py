@@ -293,8 +293,10 @@ def reachable_apex(
     ``position`` and ``rotation``, world), but never below
     ``terrain_max + SWING_CLEARANCE_KEPT x clearance`` nor below either end: a foot reaching far
     forward over a hump cannot lift as high as the full clearance asks, and a path the leg cannot
-    follow stalls the swing on failed IK. ``apex`` itself when it is reachable or when no lower
-    apex within those bounds is."""
+    follow stalls the swing on failed IK. ``apex`` itself when it is reachable; when no apex
+    within those bounds is, the one whose path comes nearest to it (the largest smallest margin:
+    a foot standing behind its hip cannot lift high, so on platform walks the lowest, issue 37),
+    not the full apex, whose path lay farthest out of reach."""
     floor = max(float(start[2]), float(end[2]), terrain_max + SWING_CLEARANCE_KEPT * clearance)
     candidates = np.arange(apex, floor - 1e-9, -0.01)
     if len(candidates) < 2:
@@ -302,9 +304,11 @@ def reachable_apex(
     ends = (np.array([start, end], dtype=float) - base.position) @ base.rotation
     needed = min(SWING_REACH_MARGIN, float(workspace_margin(ends, leg).min()))
     phases = np.linspace(0.1, 0.9, 17)  # the ends are where they are: the lift and the foothold
+    margins = []
     for candidate in candidates:
         path = np.array([swing_point(start, end, candidate, p) for p in phases])
         local = (path - base.position) @ base.rotation
-        if workspace_margin(local, leg).min() >= needed:
+        margins.append(float(workspace_margin(local, leg).min()))
+        if margins[-1] >= needed:
             return float(candidate)
-    return apex
+    return float(candidates[int(np.argmax(margins))])

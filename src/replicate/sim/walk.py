@@ -8,9 +8,9 @@ stable crawl of :mod:`.gait` with the planner in the loop at every step on the r
 1. *shift*: the swing leg's nominal foothold is one step beyond its previous nominal, shortened
    until it lies >= 5 cm inside the leg's workspace; the base moves to free_gait's geometric pose
    on the stance (over the support triangle of the three stance feet shrunk by 0.04 m, at the
-   feet's mean height + the nominal height, lowered or raised until every stance foot is >= 2 cm
-   inside its workspace, :func:`~replicate.sim.gait.reach_height`, oriented by
-   :func:`~replicate.sim.gait.stance_orientation`) while the swing leg's load fades out;
+   feet's mean height + the nominal height, raised or lowered until every foot, the standing
+   swing leg's too, is >= 2 cm inside its workspace, :func:`~replicate.sim.gait.reach_height`,
+   oriented by :func:`~replicate.sim.gait.stance_orientation`) while the swing leg's load fades;
 2. *plan*: the hip-centred 40 x 40 patch is scanned and the planner picks the foothold;
 3. *swing*: the foot follows a spline 0.08 m above the highest mapped terrain under its path
    (lower where the leg could not reach that high, :func:`~replicate.sim.gait.reachable_apex`),
@@ -274,11 +274,13 @@ class _Walker(WalkController):
         goal_rpy = unwrap_rpy(goal_rpy, self.base_rpy[2])
         goal_z = float(self.targets[:, 2].mean()) + self.nominal_height
         start_pos, start_rpy = self.base_pos.copy(), self.base_rpy.copy()
+        # Every foot, the swing leg's too: it stands, loaded at first, until the shift ends,
+        # while the base moves away from it over the other three.
         goal, self._reach_margin = gait.reach_height(
             np.array([goal_xy[0], goal_xy[1], goal_z]),
             base_rotation(goal_rpy),
-            self.targets[stance],
-            [LEGS[j] for j in stance],
+            self.targets,
+            list(LEGS),
         )
         self.phase, self.swing_leg = "shift", LEGS[k]
         arriving = [j for j in range(4) if self.load[j] < 1.0 and j != k]

@@ -53,7 +53,7 @@ PLANNERS = ("cnn", "oracle", "baseline")
 #: was loaded [s] and the footholds row it began at (-1: the standing start).
 SLIP_COLUMNS = ("t", "leg", "slip_m", "duration_s", "row")
 #: Bump when the controller's behaviour changes: stored platform runs are keyed by it.
-SIMULATION_VERSION = 7
+SIMULATION_VERSION = 8
 TIME_STEP = 2e-3  # [s]
 CONTROL_EVERY = 2  # physics steps per control update (250 Hz); the joint impedance every step
 BODY_CHECK_EVERY = 10  # physics steps between checks for a body on the ground (50 Hz)

@@ -42,10 +42,43 @@ from replicate.sim.walk_config import (
 )
 from replicate.sim.world import Heightfield, load_terrain
 
-__all__ = ["Push", "WalkController", "base_rotation", "unwrap_rpy"]
+__all__ = ["Push", "WalkController", "base_rotation", "leg_joint_targets", "unwrap_rpy"]
 
 #: An external force on the base [N, world frame] at a physics step's time [s], or None for none.
 Push = Callable[[float], ArrayLike | None]
+
+
+def leg_joint_targets(
+    local: np.ndarray,
+    planned: np.ndarray,
+    swinging: int | None = None,
+    path: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The legs' joint targets from their foot targets ``local (4, 3)`` (base frame, as the
+    controller commands them), by the IK (:func:`~replicate.kinematics.model.inverse_legs`),
+    with two fallbacks for a target out of reach (issue 37):
+
+    1. the swing leg ``swinging`` (its target ``path (3,)`` without the feedback's lead): the
+       lead must not push a reachable path out of reach;
+    2. any leg still out of reach: its target in the planned base frame, ``planned (4, 3)``,
+       where the plan kept it within reach (:func:`~replicate.sim.gait.reach_height`,
+       :func:`~replicate.sim.gait.reachable_apex`). The measured frame, which a swing or a
+       partly loaded foot follows, lags the planned one by the base's tracking error (2-5 cm
+       measured at the IK failures of platform walks), which pushed those feet out of reach.
+
+    Returns ``q (4, 3)`` (NaN where no target is reachable), ``ok (4,)`` and the targets used."""
+    local = np.array(local, dtype=float)
+    q, ok = inverse_legs(local)
+    if swinging is not None and path is not None and not ok[swinging]:
+        local[swinging] = path
+        q_path, ok_path = inverse_legs(local)
+        q[swinging], ok[swinging] = q_path[swinging], ok_path[swinging]
+    if not ok.all():
+        q_plan, ok_plan = inverse_legs(planned)
+        rescue = ~ok & ok_plan
+        q[rescue], ok[rescue] = q_plan[rescue], True
+        local[rescue] = np.asarray(planned, dtype=float)[rescue]
+    return q, ok, local
 
 
 class WalkController:
@@ -184,9 +217,11 @@ class WalkController:
         return False
 
     def _control(self) -> None:
-        """Joint targets: every foot's target in the planned base frame through the IK (failed
-        legs keep their last target and are counted); the static feed-forward on the measured
-        state with each leg's load share, and the swing leg's inertial one."""
+        """Joint targets: every foot's target in the planned base frame (a swing foot and a
+        partly loaded one in the measured frame, in part) through the IK with its fallbacks
+        (:func:`leg_joint_targets`; legs still out of reach keep their last target and are
+        counted); the static feed-forward on the measured state with each leg's load share,
+        and the swing leg's inertial one."""
         self.state = self.robot.base_state()
         feet = None
         if self.landing or self.swinging is not None:
@@ -194,10 +229,12 @@ class WalkController:
         if self.landing:  # a landing foot yields vertically as its sole takes the load
             for j in self.landing:
                 self.targets[j, 2] = min(self.targets[j, 2], feet[j, 2])
-        local = (self.targets - self.base_pos) @ self.tilt.corrected(
+        planned = (self.targets - self.base_pos) @ self.tilt.corrected(
             self.base_rotation, self.state.rotation
         )
+        local = planned.copy()
         measured = (self.targets - self.state.position) @ self.state.rotation
+        path = None
         if self.swinging is not None:  # the swing foot tracks its path in the world
             k = self.swinging
             error = self.targets[k] - feet[k]
@@ -208,6 +245,7 @@ class WalkController:
                 lead *= SWING_LEAD_LIMIT / size
             corrected = self.targets[k] + lead
             local[k] = (corrected - self.state.position) @ self.state.rotation
+            path = measured[k]
         # A foot carrying less than its full load (touched down and not yet loaded, or being
         # unloaded before its swing) is held between the measured frame and the planned one in
         # proportion to its load: the frames differ by the base's tracking error (up to the
@@ -217,13 +255,7 @@ class WalkController:
         if partial:
             w = self.load[partial, None]
             local[partial] = w * local[partial] + (1 - w) * measured[partial]
-        q, ok = inverse_legs(local)
-        if self.swinging is not None and not ok[self.swinging]:
-            # The feedback's lead must not push a reachable path out of reach: the path itself.
-            k = self.swinging
-            local[k] = measured[k]
-            q_path, ok_path = inverse_legs(local)
-            q[k], ok[k] = q_path[k], ok_path[k]
+        q, ok, local = leg_joint_targets(local, planned, self.swinging, path)
         previous = self.q_cmd.copy()
         self.q_cmd[ok] = q[ok]
         self.ik_failures += int((~ok).sum())
