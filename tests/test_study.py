@@ -113,6 +113,48 @@ def test_a_local_ray_start_that_times_out_is_stopped_and_started_again(monkeypat
     assert len(calls) == 1
 
 
+def test_a_run_another_profiles_study_walked_is_adopted_not_walked_again(tmp_path, monkeypatch):
+    """collect_study takes a run whose key another profile's committed study holds (the
+    ``study`` profile's alpha_d 35 arm is the ``grip`` profile's mu 0.8 arm): its row under this
+    study's stem and its footholds table's bytes, committed here; a row of another key and a
+    row without its footholds table are not taken; without ``record`` nothing is written."""
+    from replicate.paths import figures_dir
+    from replicate.sim.experiment import run_key
+    from replicate.study import footholds_path
+
+    monkeypatch.setenv("REPLICATE_ROOT", str(tmp_path))
+    profile = tiny_profile()
+    conditions = study_conditions(profile)
+    keys = [run_key(profile, c, None)[1] for c in conditions]
+    grip = figures_dir("grip")
+    (grip / "study_footholds").mkdir(parents=True)
+    footholds = b"step,leg,touchdown_x\n0,LF,0.31\n"
+    for stem in ("walked_00", "other_key_01"):
+        (grip / "study_footholds" / f"{stem}.csv.gz").write_bytes(gzip.compress(footholds, mtime=0))
+    rows = [
+        {"stem": "walked_00", "key": keys[0], "fell": "False", "travelled_m": 0.15},
+        {"stem": "other_key_01", "key": "0" * 16, "fell": "True", "travelled_m": 0.1},
+        {"stem": "no_footholds_02", "key": keys[1], "fell": "False", "travelled_m": 0.15},
+    ]
+    pd.DataFrame([{**row, "walk_digest": f"digest of {row['stem']}"} for row in rows]).to_csv(
+        grip / "study_runs.csv", index=False
+    )
+
+    looked = collect_study(profile, record=False)
+    assert len(looked.todo) == len(conditions) and not table_path(profile).exists()
+    study = collect_study(profile)
+    stem = conditions[0].stem
+    assert list(study.rows) == [stem] and len(study.todo) == len(conditions) - 1
+    assert study.rows[stem]["key"] == keys[0] and study.rows[stem]["fell"] is False
+    assert (
+        footholds_path(profile, stem).read_bytes()
+        == (grip / "study_footholds" / "walked_00.csv.gz").read_bytes()
+    )
+    assert read_table(table_path(profile))["stem"].tolist() == [stem]
+    again = collect_study(profile)  # now this study's own committed run
+    assert list(again.rows) == [stem] and again.rows[stem]["travelled_m"] == 0.15
+
+
 def test_a_study_table_is_read_from_any_path_and_a_corrupt_one_is_named(tmp_path):
     """read_table: no table reads as empty, a table reads back (a str path as well as a Path)
     with its empty cells missing, a ragged or binary file raises naming the file."""

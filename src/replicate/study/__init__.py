@@ -13,7 +13,10 @@ per metre x {ball, flat, soft} x {cnn, oracle} x 20 seeds plus the baseline x 3 
 - the committed table ``figures/<profile>/study_runs.csv`` has its key and its footholds table
   ``figures/<profile>/study_footholds/<stem>.csv.gz`` is there (a study resumes from what is
   committed, on any machine), or
-- ``data/<profile>/platform/`` holds it (notebook 06's runs, or this study's on this machine).
+- ``data/<profile>/platform/`` holds it (notebook 06's runs, or this study's on this machine), or
+- another profile's committed study holds a run of the same key (:func:`walked_elsewhere`: the
+  ``study`` profile's alpha_d 35 arm and the ``grip`` profile's mu 0.8 arm are the same walks),
+  adopted with its footholds table.
 
 Every other run is a Ray task (``num_cpus=1``, one BLAS/OpenMP thread) that walks and hands its
 files' bytes back; the driver alone writes, each run once, atomically: the three files of
@@ -47,6 +50,7 @@ import pandas as pd
 from replicate.checkpoint import save_network
 from replicate.environ import ONE_THREAD
 from replicate.paths import data_dir, figures_dir
+from replicate.profiles import PROFILES, get_profile
 from replicate.progress import progress_bar
 from replicate.sim.experiment import (
     Condition,
@@ -217,6 +221,7 @@ def collect_study(profile, adopt: bool = True, record: bool = True) -> Study:
         {str(r["stem"]): r for r in committed.to_dict(orient="records")} if len(committed) else {}
     )
     added = False
+    elsewhere: dict[str, tuple[Any, dict[str, Any]]] | None = None
     for condition in study_conditions(profile):
         config, key = run_key(profile, condition, checkpoint)
         row = by_stem.get(condition.stem)
@@ -241,10 +246,38 @@ def collect_study(profile, adopt: bool = True, record: bool = True) -> Study:
             study.rows[condition.stem] = _commit_footholds(profile, condition, config, key, files)
             added = True
             continue
+        if record:
+            if elsewhere is None:
+                elsewhere = walked_elsewhere(profile)
+            if key in elsewhere:
+                source, other = elsewhere[key]
+                path = footholds_path(source, str(other["stem"]))
+                atomic_write_bytes(footholds_path(profile, condition.stem), path.read_bytes())
+                study.rows[condition.stem] = _typed({**other, "stem": condition.stem})
+                study.stale_rows.pop(condition.stem, None)
+                study.stale = [stem for stem in study.stale if stem != condition.stem]
+                added = True
+                continue
         study.todo.append((condition, config, key))
     if record and added:
         write_table(study)
     return study
+
+
+def walked_elsewhere(profile) -> dict[str, tuple[Any, dict[str, Any]]]:
+    """The runs other profiles' committed studies hold, by key: ``{key: (profile, row)}`` of
+    every row of ``figures/<other>/study_runs.csv`` whose footholds table is committed. A key
+    covers everything a walk depends on (:func:`~replicate.sim.experiment.run_key`), so a run of
+    the same key is the same walk, whichever study walked it."""
+    found: dict[str, tuple[Any, dict[str, Any]]] = {}
+    for name in sorted(PROFILES):
+        other = get_profile(name)
+        if name == profile.name or not table_path(other).is_file():
+            continue
+        for row in read_table(table_path(other)).to_dict(orient="records"):
+            if footholds_path(other, str(row["stem"])).is_file():
+                found.setdefault(str(row["key"]), (other, row))
+    return found
 
 
 def _typed(row: dict[str, Any]) -> dict[str, Any]:
