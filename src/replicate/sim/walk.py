@@ -147,7 +147,7 @@ class _Walker(WalkController):
         self.collided = [False] * STUCK_STEPS  # the latest steps' swings, for stop_reason
         self.stances: list[dict] = []  # the controller's stance of each shift (steps.py)
         self.step_starts: list[float] = []  # [s] when each step began
-        self._reach_margin = math.nan  # the stance feet's smallest workspace margin at the shift
+        self._reach_margin = math.nan  # the feet's smallest workspace margin at the shift
         self.nominals = {leg: self.targets[k, :2].copy() for k, leg in enumerate(LEGS)}
         self.nominal_height = float(SPAWN_HEIGHT)
         self.com_offset = np.zeros(2)
