@@ -56,7 +56,7 @@ class WalkResult:
     stances: pd.DataFrame  # one row per base shift (steps.STANCE_COLUMNS)
     heightfield: Heightfield = field(repr=False)
     swing_collisions: int = 0  # swings that touched the terrain before their descent
-    ik_failures: int = 0  # control ticks x legs whose target had no IK solution
+    ik_failures: int = 0  # control ticks x legs out of reach in both frames (leg_joint_targets)
     replans: int = 0  # times the base plan restarted from the measured pose
     joint_tracking_rms_deg: float = 0.0  # actuated joints' q* - q over the physics steps
     joint_tracking_max_deg: float = 0.0
