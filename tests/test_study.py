@@ -116,8 +116,9 @@ def test_a_local_ray_start_that_times_out_is_stopped_and_started_again(monkeypat
 def test_a_run_another_profiles_study_walked_is_adopted_not_walked_again(tmp_path, monkeypatch):
     """collect_study takes a run whose key another profile's committed study holds (the
     ``study`` profile's alpha_d 35 arm is the ``grip`` profile's mu 0.8 arm): its row under this
-    study's stem and its footholds table's bytes, committed here; a row of another key and a
-    row without its footholds table are not taken; without ``record`` nothing is written."""
+    study's stem and its footholds table's bytes, committed here, in place of this study's stale
+    row; a row of another key and a row without its footholds table are not taken; without
+    ``record`` nothing is written."""
     from replicate.paths import figures_dir
     from replicate.sim.experiment import run_key
     from replicate.study import footholds_path
@@ -140,11 +141,20 @@ def test_a_run_another_profiles_study_walked_is_adopted_not_walked_again(tmp_pat
         grip / "study_runs.csv", index=False
     )
 
-    looked = collect_study(profile, record=False)
-    assert len(looked.todo) == len(conditions) and not table_path(profile).exists()
-    study = collect_study(profile)
     stem = conditions[0].stem
+    own = figures_dir(profile.name)
+    (own / "study_footholds").mkdir(parents=True)
+    (own / "study_footholds" / f"{stem}.csv.gz").write_bytes(gzip.compress(footholds, mtime=0))
+    older = {"stem": stem, "key": "f" * 16, "fell": "True", "travelled_m": 0.05}
+    pd.DataFrame([{**older, "walk_digest": "an older walk"}]).to_csv(
+        table_path(profile), index=False
+    )
+    looked = collect_study(profile, record=False)
+    assert len(looked.todo) == len(conditions) and looked.stale == [stem]
+    assert read_table(table_path(profile))["key"].tolist() == ["f" * 16]
+    study = collect_study(profile)  # the stale row is replaced by the adopted walk, not kept
     assert list(study.rows) == [stem] and len(study.todo) == len(conditions) - 1
+    assert not study.stale and not study.stale_rows
     assert study.rows[stem]["key"] == keys[0] and study.rows[stem]["fell"] is False
     assert (
         footholds_path(profile, stem).read_bytes()

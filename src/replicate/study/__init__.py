@@ -232,9 +232,6 @@ def collect_study(profile, adopt: bool = True, record: bool = True) -> Study:
         ):
             study.rows[condition.stem] = _typed(row)
             continue
-        if row is not None:
-            study.stale.append(condition.stem)
-            study.stale_rows[condition.stem] = _typed(row)
         summary = stored_summary(runs_dir(profile), condition.stem, key)
         if summary is not None and record:
             folder = runs_dir(profile)
@@ -254,10 +251,11 @@ def collect_study(profile, adopt: bool = True, record: bool = True) -> Study:
                 path = footholds_path(source, str(other["stem"]))
                 atomic_write_bytes(footholds_path(profile, condition.stem), path.read_bytes())
                 study.rows[condition.stem] = _typed({**other, "stem": condition.stem})
-                study.stale_rows.pop(condition.stem, None)
-                study.stale = [stem for stem in study.stale if stem != condition.stem]
                 added = True
                 continue
+        if row is not None:  # a committed row of an older key, kept until it is walked again
+            study.stale.append(condition.stem)
+            study.stale_rows[condition.stem] = _typed(row)
         study.todo.append((condition, config, key))
     if record and added:
         write_table(study)
