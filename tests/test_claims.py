@@ -13,6 +13,7 @@ import pytest
 from replicate.claims import (
     claims_markers,
     join,
+    render_grip,
     render_network,
     render_study,
     render_walks,
@@ -166,3 +167,59 @@ def test_every_notebook_ends_with_findings_from_its_numbers():
         last = "".join(cells[-1]["source"])
         assert cells[-1]["cell_type"] == "code" and "from replicate.claims import" in last, path
         assert "render_safely(" in last, path
+
+
+def _grip_results() -> dict:
+    """A small results section of notebook 08: two feet, one engine and mu, both grips."""
+
+    def row(foot, grip, rho, low, high, cells=300):
+        return {
+            "foot": foot,
+            "engine": "mujoco",
+            "mu": 0.4,
+            "cost": "j_e",
+            "grip": grip,
+            "cells": cells,
+            "rho": rho,
+            "rho_low": low,
+            "rho_high": high,
+        }
+
+    return {
+        "08_grip": {
+            "checks": {
+                "by_engine": {"mujoco": {"passed": 4, "checks": 4}},
+                "failed": [],
+                "cases_agreeing": 4,
+                "cases": 4,
+            },
+            "survey": {
+                "cells_per_foot": 300,
+                "correlations": [
+                    row("ball", "slide_ratio", 0.05, -0.06, 0.16),
+                    row("flat", "slide_ratio", -0.2, -0.3, -0.1),
+                    row("ball", "tip_moment_nm", None, None, None),
+                    row("flat", "tip_moment_nm", 0.2, 0.1, 0.3),
+                ],
+            },
+            "study": {"walks": 0, "walks_planned": 585, "differences": []},
+        }
+    }
+
+
+def test_the_grip_claim_reads_both_grips_and_names_a_constant_one():
+    """J_e against the slide ratio and against the tip moment, each from its own intervals; the
+    ball's tip moment (0 at every cell) is named as constant, not as a relation or a shortfall of
+    cells; an interval missing for want of cells is counted."""
+    results = _grip_results()
+    text = render_grip(results)
+    slide, tip = text.split("J_e against the slide ratio")[1].split("J_e against the tip moment")
+    assert "falls with J_e for flat (" in slide and "no relation for ball (" in slide
+    assert "rises with J_e for flat (" in tip and "no relation" not in tip
+    assert "the same at every cell for ball" in tip and "too few cells" not in text
+    rows = results["08_grip"]["survey"]["correlations"]
+    rows[3].update(rho_low=-0.35, rho_high=-0.05)
+    rows[0].update(cells=2, rho=None, rho_low=None, rho_high=None)
+    text = render_grip(results)
+    assert "falls with J_e for flat (" in text.split("J_e against the tip moment")[1]
+    assert "1 of 2 foot, engine and mu cases have too few cells" in text

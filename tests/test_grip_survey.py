@@ -236,7 +236,8 @@ def test_arm_measures_are_means_with_t_intervals_per_terrain_friction_foot_and_p
 def test_the_survey_rows_show_the_engines_and_mu_the_survey_ran():
     """results.md's J_e-grip rows name each (engine, mu) the survey ran, engines in the bench's
     order and mu from high to low, and no other: a one-mu survey (the smoke profile's) shows no
-    'not run' column; no survey at all reads 'not run'."""
+    'not run' column; a grip the same at every cell (no rho) says so; no survey at all reads
+    'not run'."""
     from replicate.results.grip import GRIP_ROWS
 
     render = next(row[2] for row in GRIP_ROWS if row[0].startswith("J_e against slide ratio, ball"))
@@ -249,8 +250,7 @@ def test_the_survey_rows_show_the_engines_and_mu_the_survey_ran():
         "pybullet 0.4: -0.50 [-0.90, +0.10]; mujoco 0.4: -0.50 [-0.90, +0.10]"
     )
     two_mu = [*one_mu, {**one_mu[0], "mu": 0.8, "rho": float("nan")}]
-    assert render(two_mu).startswith("pybullet 0.4: -0.50") and "mujoco 0.8: n/a (9 cells)" in (
-        render(two_mu)
-    )
+    assert render(two_mu).startswith("pybullet 0.4: -0.50")
+    assert "mujoco 0.8: n/a (9 cells, constant)" in render(two_mu)
     assert render(two_mu).index("mujoco 0.8") < render(two_mu).index("mujoco 0.4")
     assert render([]) == "not run"

@@ -12,6 +12,9 @@ __all__ = [
 ]
 
 
+_GRIPS = {"slide_ratio": "slide ratio", "tip_moment_nm": "tip moment"}
+
+
 _GRIP_WORDS = {
     "below": "lower",
     "above": "higher",
@@ -20,10 +23,12 @@ _GRIP_WORDS = {
 
 
 def render_grip(results: Mapping[str, Any]) -> str:
-    """What the grip bench and the grip study show: the analytic checks per engine, per engine
-    and mu the feet whose slide ratio falls (rho below zero), rises or shows no relation with
-    J_e, and at each low mu per measure the planners' differences to the baseline. An interval
-    that is undefined (too few cells or runs) is counted, not read as holding zero."""
+    """What the grip bench and the grip study show: the analytic checks per engine, per grip
+    (slide ratio, tip moment), engine and mu the feet whose grip falls (rho below zero), rises
+    or shows no relation with J_e, and at each low mu per measure the planners' differences to
+    the baseline. An interval that is undefined (too few cells or runs) is counted, not read as
+    holding zero; a grip that is the same at every cell (the ball's tip moment, 0 by the
+    contact model) is named as such."""
     grip = results["08_grip"]
     checks, survey, study = grip["checks"], grip["survey"], grip["study"]
     engines = checks["by_engine"]
@@ -35,26 +40,33 @@ def render_grip(results: Mapping[str, Any]) -> str:
         + f"; the engines agree within 10 % on {checks['cases_agreeing']} of {checks['cases']} "
         "cases."
     )
-    rows = [r for r in survey["correlations"] if r["cost"] == "j_e" and r["grip"] == "slide_ratio"]
-    undefined = sum(not defined(r["rho_low"], r["rho_high"]) for r in rows)
-    text += (
-        f" J_e against the slide ratio ({survey['cells_per_foot']} cells per foot, Spearman's "
-        "rho, 95 % bootstrap interval; the premise predicts rho below zero):"
-    )
     words = {"below": "falls with J_e", "above": "rises with J_e", "zero": "no relation"}
-    for engine, mu in sorted({(r["engine"], r["mu"]) for r in rows}):
-        sides = {
-            r["foot"]: side(r["rho_low"], r["rho_high"])
-            for r in rows
-            if (r["engine"], r["mu"]) == (engine, mu) and defined(r["rho_low"], r["rho_high"])
-        }
-        if sides:
-            text += f" {engine} at mu {mu:g}: " + sides_phrase(sides, words, join) + "."
-    if undefined:
+    for grip_key, grip_name in _GRIPS.items():
+        rows = [r for r in survey["correlations"] if r["cost"] == "j_e" and r["grip"] == grip_key]
+        if not rows:
+            continue
         text += (
-            f" {undefined} of {len(rows)} foot, engine and mu cases have too few cells for an "
-            "interval."
+            f" J_e against the {grip_name} ({survey['cells_per_foot']} cells per foot, Spearman's "
+            "rho, 95 % bootstrap interval; the premise predicts rho below zero):"
         )
+        flat = [r for r in rows if r["cells"] >= 3 and not defined(r["rho"], r["rho"])]  # constant
+        constant = sorted({r["foot"] for r in flat})
+        few = sum(not defined(r["rho_low"], r["rho_high"]) for r in rows) - len(flat)
+        for engine, mu in sorted({(r["engine"], r["mu"]) for r in rows}):
+            sides = {
+                r["foot"]: side(r["rho_low"], r["rho_high"])
+                for r in rows
+                if (r["engine"], r["mu"]) == (engine, mu) and defined(r["rho_low"], r["rho_high"])
+            }
+            if sides:
+                text += f" {engine} at mu {mu:g}: " + sides_phrase(sides, words, join) + "."
+        if constant:
+            text += f" The {grip_name} is the same at every cell for {join(constant)} (no rho)."
+        if few:
+            text += (
+                f" {few} of {len(rows)} foot, engine and mu cases have too few cells for an "
+                "interval."
+            )
     text += f" The grip study: {study['walks']} of {study['walks_planned']} walks committed."
     differences = study["differences"]
     measures = {

@@ -27,6 +27,7 @@ README_GRIP_END = "<!-- grip:end -->"
 _FEET = ("ball", "flat", "soft")
 _PLANNERS = {"cnn": "ours (CNN)", "oracle": "exact oracle"}
 _ENGINES = ("pybullet", "mujoco")
+_SURVEY_FEET = ("ball", "flat", "soft", "model(2.4,2.4)", "model(0,0)", "model(-2.4,0)")
 
 
 def _survey_columns(correlations: list[dict[str, Any]]) -> list[tuple[str, float]]:
@@ -45,7 +46,7 @@ def _rho(row: dict[str, Any] | None) -> str:
     if row is None:
         return "not run"
     if not _defined(row["rho"]):
-        return f"n/a ({row['cells']} cells)"
+        return f"n/a ({row['cells']} cells{', constant' if row['cells'] >= 3 else ''})"
     if not _defined(row["rho_low"], row["rho_high"]):
         return f"{row['rho']:+.2f}"
     return f"{row['rho']:+.2f} [{row['rho_low']:+.2f}, {row['rho_high']:+.2f}]"
@@ -58,11 +59,11 @@ def _checks(checks: dict[str, Any]) -> str:
     return f"{engines}; engines agree on {checks['cases_agreeing']} of {checks['cases']} cases"
 
 
-def _survey_row(label: str) -> Callable[[list[dict[str, Any]]], str]:
+def _survey_row(label: str, grip: str) -> Callable[[list[dict[str, Any]]], str]:
     def render(correlations: list[dict[str, Any]]) -> str:
         cells = []
         for engine, mu in _survey_columns(correlations):
-            row = _find(correlations, label, engine, mu, "j_e", "slide_ratio")
+            row = _find(correlations, label, engine, mu, "j_e", grip)
             cells.append(f"{engine} {mu:g}: {_rho(row)}")
         return "; ".join(cells) or "not run"
 
@@ -97,13 +98,17 @@ GRIP_ROWS: tuple[tuple[str, tuple[str, ...], Callable[..., str], str, str], ...]
     ),
     *(
         (
-            f"J_e against slide ratio, {foot} (Spearman rho, 95 % bootstrap)",
+            f"J_e against {name}, {foot} (Spearman rho, 95 % bootstrap)",
             ("08_grip.survey.correlations",),
-            _survey_row(foot),
+            _survey_row(foot, grip),
             "not measured",
             "premise predicts rho < 0; grip_cells per foot, stratified over J_e levels",
         )
-        for foot in ("ball", "flat", "soft", "model(2.4,2.4)", "model(0,0)", "model(-2.4,0)")
+        for grip, name, feet in (
+            ("slide_ratio", "slide ratio", _SURVEY_FEET),
+            ("tip_moment_nm", "tip moment", _SURVEY_FEET[1:]),  # the ball's is 0: point contact
+        )
+        for foot in feet
     ),
     (
         "Grip study (make grip): walks committed",
@@ -176,18 +181,18 @@ def render_readme_grip(results: dict[str, Any]) -> str:
                 base = _fell(outcomes, mu, foot, "baseline")
                 fell = f"{_fell(outcomes, mu, foot, planner)} ({base})"
                 lines.append(f"| {mu:g} | {foot} | {name} | {roll} | {slip} | {fell} |")
-    lines += [
-        "",
-        "J_e against the slide ratio, Spearman rho [95 % bootstrap] over "
-        f"{survey['cells_per_foot']} cells per foot (the premise predicts rho < 0):",
-        "",
-        "| foot | " + " | ".join(f"{e} mu {m:g}" for e, m in columns) + " |",
-        "| --- | " + " | ".join("---" for _ in columns) + " |",
-    ]
-    for foot in dict.fromkeys(r["foot"] for r in survey["correlations"]):
-        cells = [
-            _rho(_find(survey["correlations"], foot, e, m, "j_e", "slide_ratio"))
-            for e, m in columns
+    for grip, name in (("slide_ratio", "slide ratio"), ("tip_moment_nm", "tip moment")):
+        lines += [
+            "",
+            f"J_e against the {name}, Spearman rho [95 % bootstrap] over "
+            f"{survey['cells_per_foot']} cells per foot (the premise predicts rho < 0):",
+            "",
+            "| foot | " + " | ".join(f"{e} mu {m:g}" for e, m in columns) + " |",
+            "| --- | " + " | ".join("---" for _ in columns) + " |",
         ]
-        lines.append(f"| {foot} | " + " | ".join(cells) + " |")
+        for foot in dict.fromkeys(r["foot"] for r in survey["correlations"]):
+            cells = [
+                _rho(_find(survey["correlations"], foot, e, m, "j_e", grip)) for e, m in columns
+            ]
+            lines.append(f"| {foot} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
