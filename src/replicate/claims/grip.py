@@ -5,14 +5,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from replicate.claims.words import PLANNER_WORDS, defined, join, side, sides_phrase
+from replicate.claims.words import GRIP_NAMES, PLANNER_WORDS, defined, join, side, sides_phrase
 
 __all__ = [
     "render_grip",
 ]
-
-
-_GRIPS = {"slide_ratio": "slide ratio", "tip_moment_nm": "tip moment"}
 
 
 _GRIP_WORDS = {
@@ -41,7 +38,7 @@ def render_grip(results: Mapping[str, Any]) -> str:
         "cases."
     )
     words = {"below": "falls with J_e", "above": "rises with J_e", "zero": "no relation"}
-    for grip_key, grip_name in _GRIPS.items():
+    for grip_key, grip_name in GRIP_NAMES.items():
         rows = [r for r in survey["correlations"] if r["cost"] == "j_e" and r["grip"] == grip_key]
         if not rows:
             continue
@@ -49,9 +46,9 @@ def render_grip(results: Mapping[str, Any]) -> str:
             f" J_e against the {grip_name} ({survey['cells_per_foot']} cells per foot, Spearman's "
             "rho, 95 % bootstrap interval; the premise predicts rho below zero):"
         )
-        flat = [r for r in rows if r["cells"] >= 3 and not defined(r["rho"], r["rho"])]  # constant
-        constant = sorted({r["foot"] for r in flat})
-        few = sum(not defined(r["rho_low"], r["rho_high"]) for r in rows) - len(flat)
+        same = [r for r in rows if r["cells"] >= 3 and not defined(r["rho"], r["rho"])]  # constant
+        constant = sorted({r["foot"] for r in same})
+        few = sum(not defined(r["rho_low"], r["rho_high"]) for r in rows) - len(same)
         for engine, mu in sorted({(r["engine"], r["mu"]) for r in rows}):
             sides = {
                 r["foot"]: side(r["rho_low"], r["rho_high"])

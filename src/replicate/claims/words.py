@@ -8,6 +8,7 @@ from typing import Any
 
 __all__ = [
     "FEET",
+    "GRIP_NAMES",
     "MEASURE_WORDS",
     "PLANNER_WORDS",
     "capital",
@@ -24,6 +25,10 @@ __all__ = [
 
 
 FEET = ("ball", "flat", "soft")
+
+
+#: The grip bench's grips (:mod:`replicate.contact`) as findings and tables name them.
+GRIP_NAMES = {"slide_ratio": "slide ratio", "tip_moment_nm": "tip moment"}
 
 
 PLANNER_WORDS = {"cnn": "the CNN", "oracle": "the exact oracle", "baseline": "the baseline"}

@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from replicate.claims.words import GRIP_NAMES
+
 __all__ = [
     "GRIP_PROFILE",
     "GRIP_ROWS",
@@ -104,11 +106,9 @@ GRIP_ROWS: tuple[tuple[str, tuple[str, ...], Callable[..., str], str, str], ...]
             "not measured",
             "premise predicts rho < 0; grip_cells per foot, stratified over J_e levels",
         )
-        for grip, name, feet in (
-            ("slide_ratio", "slide ratio", _SURVEY_FEET),
-            ("tip_moment_nm", "tip moment", _SURVEY_FEET[1:]),  # the ball's is 0: point contact
-        )
-        for foot in feet
+        for grip, name in GRIP_NAMES.items()
+        for foot in _SURVEY_FEET
+        if (grip, foot) != ("tip_moment_nm", "ball")  # the ball's is 0: a point contact
     ),
     (
         "Grip study (make grip): walks committed",
@@ -181,7 +181,7 @@ def render_readme_grip(results: dict[str, Any]) -> str:
                 base = _fell(outcomes, mu, foot, "baseline")
                 fell = f"{_fell(outcomes, mu, foot, planner)} ({base})"
                 lines.append(f"| {mu:g} | {foot} | {name} | {roll} | {slip} | {fell} |")
-    for grip, name in (("slide_ratio", "slide ratio"), ("tip_moment_nm", "tip moment")):
+    for grip, name in GRIP_NAMES.items():
         lines += [
             "",
             f"J_e against the {name}, Spearman rho [95 % bootstrap] over "
