@@ -6,19 +6,22 @@ import numpy as np
 import pytest
 from conftest import ROOT
 
+from replicate.cost import NoFeasibleFoothold
 from replicate.evaluate import (
     confusion_matrix,
     foothold_regret,
+    latency_table,
     metrics_from_confusion,
     near_border_share,
     nominal_cell,
     reweight_infeasible,
     rmse_per_map,
 )
+from replicate.foot import BALL
 from replicate.labels import level_costs
 from replicate.paper import RELEASED_MODEL
 from replicate.paths import reference_file
-from replicate.planner import expected_classes
+from replicate.planner import BaselinePlanner, expected_classes
 
 CONFUSION = "released_model_test_confusion_matrix.csv"  # in reference/, committed
 
@@ -146,3 +149,16 @@ def test_near_border_share_reads_the_workspace_margin_at_the_chosen_cells():
     cells = np.array([nominal, edge, outside, (-1, -1)])
     assert near_border_share(patches, cells) == pytest.approx(2 / 3)
     assert near_border_share(patches[:1], cells[:1]) == 0.0
+
+
+def test_latency_times_a_plan_that_finds_no_foothold_like_any_other():
+    # A map the baseline rejects everywhere (rough everywhere) among flat ones: its plans raise
+    # NoFeasibleFoothold, which the latency table times instead of failing on (notebook 05 met
+    # such a test patch with the CNN planner).
+    flat = np.full((40, 40), -0.54)
+    rough = flat + np.random.default_rng(0).normal(size=(40, 40)) * 0.2
+    planner = BaselinePlanner()
+    with pytest.raises(NoFeasibleFoothold):
+        planner.plan(rough, (23, 27), BALL)
+    latency = latency_table({"baseline": planner}, [rough, flat, rough], (23, 27), BALL, 3)
+    assert set(latency) == {"baseline"} and 0 < latency["baseline"] < 1e4

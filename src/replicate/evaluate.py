@@ -399,13 +399,22 @@ def planner_latency(
     foot: FootShape,
     repeats: int = 30,
 ) -> float:
-    """Median wall time of one ``plan`` on one map [ms] (after three warm-up calls)."""
+    """Median wall time of one ``plan`` on one map [ms] (after three warm-up calls). A plan
+    that finds no feasible cell (:class:`~replicate.cost.NoFeasibleFoothold`) has done the same
+    work, the cost map and eq. 1's selection, and is timed like any other."""
+
+    def plan() -> None:
+        try:
+            planner.plan(elevation, nominal, foot)
+        except NoFeasibleFoothold:
+            pass
+
     for _ in range(3):
-        planner.plan(elevation, nominal, foot)
+        plan()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        planner.plan(elevation, nominal, foot)
+        plan()
         times.append(time.perf_counter() - t0)
     return statistics.median(times) * 1e3
 
