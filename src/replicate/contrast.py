@@ -30,6 +30,7 @@ from replicate.cost import (
     NoFeasibleFoothold,
     argmin_cell,
     foothold_total,
+    plan_or_fallback,
     terrain_cost,
 )
 from replicate.foot import FootShape
@@ -169,13 +170,6 @@ def realised_share(
     return float(gain_c.mean() / gain_o.mean()), float(lo), float(hi)
 
 
-def _plan(planner, elevation, nominal, foot, leg):
-    try:
-        return planner.plan(elevation, nominal, foot, leg)
-    except NoFeasibleFoothold as err:  # the nominal stands in, as in the walk
-        return err.fallback
-
-
 def reference_plans(
     oracle,
     baseline,
@@ -196,8 +190,8 @@ def reference_plans(
             (
                 terrain_cost(elevation, foot, resolution, normalisers=normalisers),
                 oracle.total_map(elevation, nominal, foot, leg),
-                _plan(oracle, elevation, nominal, foot, leg),
-                _plan(baseline, elevation, nominal, foot, leg),
+                plan_or_fallback(oracle, elevation, nominal, foot, leg),
+                plan_or_fallback(baseline, elevation, nominal, foot, leg),
             )
         )
     return out
@@ -234,7 +228,8 @@ def compare_on_maps(
         cnn_choices = cnn.plan_many(list(maps), nominals, foot, list(legs))
     except NoFeasibleFoothold:  # some map has no feasible cell: plan them one by one
         cnn_choices = [
-            _plan(cnn, e, n, foot, leg) for e, n, leg in zip(maps, nominals, legs, strict=True)
+            plan_or_fallback(cnn, e, n, foot, leg)
+            for e, n, leg in zip(maps, nominals, legs, strict=True)
         ]
     if reference is None:
         reference = reference_plans(

@@ -27,6 +27,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
@@ -51,6 +52,7 @@ __all__ = [
     "fit_operator",
     "fit_terrain",
     "foothold_total",
+    "plan_or_fallback",
     "select_foothold",
     "smooth_cost",
     "terrain_cost",
@@ -76,6 +78,16 @@ class NoFeasibleFoothold(ValueError):
     def __init__(self, message: str, fallback: object = None) -> None:
         super().__init__(message)
         self.fallback = fallback
+
+
+def plan_or_fallback(planner: Any, *args: Any) -> Any:
+    """``planner.plan(*args)``, or, where no cell is feasible, the
+    :class:`NoFeasibleFoothold`'s ``fallback`` (the nominal cell, ``feasible=False``): what a
+    caller that scores or times plans over many maps, as the walk does, goes on with."""
+    try:
+        return planner.plan(*args)
+    except NoFeasibleFoothold as err:
+        return err.fallback
 
 
 @dataclass(frozen=True)

@@ -30,9 +30,9 @@ from replicate.cost import (
     ALPHA_D,
     SMOOTHING,
     CostNormalisers,
-    NoFeasibleFoothold,
     argmin_cell,
     foothold_total,
+    plan_or_fallback,
     terrain_cost,
 )
 from replicate.foot import FootShape
@@ -364,10 +364,7 @@ def offline_comparison(
         for planner_name, planner in planners.items():
             picked, costs, dists, infeasible, none = [], [], [], 0, 0
             for k, patch in enumerate(patches):
-                try:
-                    choice = planner.plan(patch, nominal, foot, "LF")
-                except NoFeasibleFoothold as err:  # counted below; the nominal stands in
-                    choice = err.fallback
+                choice = plan_or_fallback(planner, patch, nominal, foot, "LF")  # counted below
                 picked.append(choice.index)
                 none += not choice.feasible
                 if not np.isfinite(j_k[k][choice.index]):
@@ -402,19 +399,12 @@ def planner_latency(
     """Median wall time of one ``plan`` on one map [ms] (after three warm-up calls). A plan
     that finds no feasible cell (:class:`~replicate.cost.NoFeasibleFoothold`) has done the same
     work, the cost map and eq. 1's selection, and is timed like any other."""
-
-    def plan() -> None:
-        try:
-            planner.plan(elevation, nominal, foot)
-        except NoFeasibleFoothold:
-            pass
-
     for _ in range(3):
-        plan()
+        plan_or_fallback(planner, elevation, nominal, foot)
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        plan()
+        plan_or_fallback(planner, elevation, nominal, foot)
         times.append(time.perf_counter() - t0)
     return statistics.median(times) * 1e3
 
