@@ -57,3 +57,30 @@ def test_this_run_takes_the_code_paths_it_was_asked_for():
 def test_an_unknown_level_is_named():
     with pytest.raises(ValueError, match="unknown code-path level 'avx512'"):
         code_path_env("avx512")
+
+
+def _worker_report() -> tuple[dict, int]:
+    import torch
+
+    return dispatch(), torch.get_num_threads()
+
+
+def test_simulation_workers_take_the_avx2_code_paths_and_one_thread_on_any_cpu():
+    """Walks and grip benchings run in spawned workers started under
+    ``simulation_processes()`` (and Ray tasks with the same variables): whatever the parent's
+    CPU and settings, a worker takes no AVX-512 path and one thread, so a study walked across
+    machines is one code path (docs/reliability.md, "Two CPUs")."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from replicate.environ import SIMULATION_ENVIRON, simulation_processes
+
+    assert set(code_path_env("avx2").items()) <= set(SIMULATION_ENVIRON.items())
+    before = {k: os.environ.get(k) for k in SIMULATION_ENVIRON}
+    with simulation_processes(), ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+        report, threads = pool.submit(_worker_report).result(timeout=120)
+    assert report["avx512"] is False, report
+    assert report["aten_capability"] in {"AVX2", "DEFAULT"}, report
+    assert set(report["openblas_core"].values()) <= {"Haswell"}, report
+    assert threads == 1
+    assert {k: os.environ.get(k) for k in SIMULATION_ENVIRON} == before  # the parent's, restored

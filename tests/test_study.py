@@ -181,6 +181,25 @@ def test_a_study_table_is_read_from_any_path_and_a_corrupt_one_is_named(tmp_path
             read_table(path)
 
 
+def test_every_study_task_gets_the_simulation_environment(monkeypatch):
+    """A local instance and a joined cluster alike give their tasks one thread and the AVX2
+    code paths (``SIMULATION_ENVIRON``), the process pools' settings: a run is the same walk on
+    every node, whichever CPU it has."""
+    import ray
+
+    import replicate.study as study
+    from replicate.environ import SIMULATION_ENVIRON
+
+    monkeypatch.setattr(study, "bind_to_loopback", lambda: None)
+    calls = []
+    monkeypatch.setattr(ray, "init", lambda **kwargs: calls.append(kwargs))
+    study.connect(None, 1)
+    study.connect("10.1.2.3:6379")
+    assert [c["runtime_env"]["env_vars"] for c in calls] == [SIMULATION_ENVIRON] * 2
+    assert SIMULATION_ENVIRON["OMP_NUM_THREADS"] == "1"
+    assert SIMULATION_ENVIRON["ATEN_CPU_CAPABILITY"] == "avx2"
+
+
 def test_ray_start_is_pinned_to_loopback_without_dashboard():
     args = ray_arguments(["start", "--head", "--port", "6379"])
     assert "--node-ip-address=127.0.0.1" in args and "--include-dashboard=false" in args

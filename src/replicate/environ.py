@@ -9,13 +9,17 @@ import threading
 import time
 from collections.abc import Iterator
 
+from replicate.cpu import CODE_PATHS
+
 __all__ = [
     "ONE_THREAD",
     "PARENT_POLL",
+    "SIMULATION_ENVIRON",
     "exit_with_parent",
     "one_thread",
     "quiet_stdout",
     "set_one_thread",
+    "simulation_processes",
     "temporary_environ",
 ]
 
@@ -43,6 +47,22 @@ def one_thread() -> contextlib.AbstractContextManager[None]:
     """One BLAS / OpenMP thread for processes started inside the block (spawned pool workers
     read it at start-up, so their results do not depend on the number of workers)."""
     return temporary_environ(**ONE_THREAD)
+
+
+#: The environment of every process that simulates (a walk's or a grip bench's pool worker, a
+#: study's Ray task): one BLAS / OpenMP thread and the AVX2 code paths of NumPy, OpenBLAS, ATen,
+#: MKL and oneDNN on any CPU (:data:`replicate.cpu.CODE_PATHS` ``["avx2"]``, which every CPU of
+#: the machine kind has). A walk is chaotic: the same run on AVX-512 and on AVX2 kernels diverges
+#: (docs/reliability.md, "Two CPUs"); with these settings a study walked across machines (sessions
+#: on either CPU, a cluster of both) is one code path, and each of its runs is the same walk when
+#: it is walked again on any of them (MKL aside, whose EPYC path no setting reproduces on a Xeon).
+SIMULATION_ENVIRON = {**ONE_THREAD, **CODE_PATHS["avx2"]}
+
+
+def simulation_processes() -> contextlib.AbstractContextManager[None]:
+    """:data:`SIMULATION_ENVIRON` for processes started inside the block (spawned pool workers
+    read it when NumPy and PyTorch load: the walks' and the grip bench's pools)."""
+    return temporary_environ(**SIMULATION_ENVIRON)
 
 
 def set_one_thread() -> None:

@@ -39,7 +39,7 @@ from functools import partial
 import numpy as np
 
 from replicate.contact.rig import Rig, rig
-from replicate.environ import exit_with_parent, one_thread
+from replicate.environ import exit_with_parent, simulation_processes
 from replicate.foot import FootShape, get_foot
 from replicate.maps import cell_position, check_resolution
 from replicate.sim.world import Heightfield
@@ -375,7 +375,7 @@ def grip_margins(
         return [grip_margin(patch, cell, foot, **options) for cell in cells]
     run = partial(grip_margin, patch, foot=foot, **options)
     with (
-        one_thread(),
+        simulation_processes(),
         ProcessPoolExecutor(
             min(workers, len(cells)),
             mp_context=mp.get_context("spawn"),

@@ -44,7 +44,7 @@ from replicate.contact.bench import ENGINES, HALF_EXTENT, footprint_centre, grip
 from replicate.contact.checks import foot_label
 from replicate.contact.ranks import CORRELATIONS, rank_correlations
 from replicate.cost import CostWeights, cost_from_fit, fit_terrain
-from replicate.environ import exit_with_parent, one_thread
+from replicate.environ import exit_with_parent, simulation_processes
 from replicate.foot import BALL, FLAT, SOFT, FootShape, get_foot
 from replicate.labels import MAX_LEVEL, LabelSpec
 from replicate.paths import data_dir, dataset_dir, figures_dir
@@ -450,7 +450,7 @@ def run_survey(
             submit(todo, on_done)
         elif todo:
             with (
-                one_thread(),
+                simulation_processes(),
                 ProcessPoolExecutor(
                     max(1, min(workers, len(todo))),
                     mp_context=mp.get_context("spawn"),

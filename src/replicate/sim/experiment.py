@@ -24,7 +24,7 @@ import pandas as pd
 
 from replicate.backends import BACKENDS
 from replicate.checkpoint import model_sha256
-from replicate.environ import exit_with_parent, one_thread
+from replicate.environ import exit_with_parent, simulation_processes
 from replicate.progress import progress_bar
 from replicate.sim.feet import FEET, foot_urdf_digest
 from replicate.sim.metrics import COMMON_DISTANCE, max_abs_within
@@ -340,7 +340,7 @@ def run_platform(
         todo.sort(key=lambda item: slowest_first(item[0]))
         try:
             with (
-                one_thread(),
+                simulation_processes(),
                 ProcessPoolExecutor(
                     n, mp_context=mp.get_context("spawn"), initializer=exit_with_parent
                 ) as pool,

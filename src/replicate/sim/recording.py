@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from replicate.environ import exit_with_parent, one_thread
+from replicate.environ import exit_with_parent, simulation_processes
 from replicate.paths import data_dir
 from replicate.sim.experiment import Condition, run_key
 from replicate.sim.walk import SIMULATION_VERSION, make_planner, run_walk
@@ -117,7 +117,7 @@ def record_platform_maps(
         configs = [run_key(profile, c, checkpoint)[0] for c in conditions]
         n = max(1, min(workers or profile.platform_workers, len(configs)))
         with (
-            one_thread(),
+            simulation_processes(),
             ProcessPoolExecutor(
                 n, mp_context=mp.get_context("spawn"), initializer=exit_with_parent
             ) as pool,

@@ -18,11 +18,13 @@ per metre x {ball, flat, soft} x {cnn, oracle} x 20 seeds plus the baseline x 3 
   ``study`` profile's alpha_d 35 arm and the ``grip`` profile's mu 0.8 arm are the same walks),
   adopted with its footholds table.
 
-Every other run is a Ray task (``num_cpus=1``, one BLAS/OpenMP thread) that walks and hands its
-files' bytes back; the driver alone writes, each run once, atomically: the three files of
-notebook 06 under ``data/<profile>/platform/`` (the same bytes as the process pool's), the
-footholds table under ``figures/``, and the table, rewritten after every walk. A task whose
-worker dies is retried (:data:`RETRIES`); an interrupted study resumes from what was written.
+Every other run is a Ray task (``num_cpus=1``, :data:`~replicate.environ.SIMULATION_ENVIRON`:
+one BLAS/OpenMP thread and the AVX2 code paths on any CPU, as in the process pool) that walks
+and hands its files' bytes back; the driver alone writes, each run once, atomically: the
+three files of notebook 06 under ``data/<profile>/platform/`` (the same bytes as the process
+pool's), the footholds table under ``figures/``, and the table, rewritten after every walk. A
+task whose worker dies is retried (:data:`RETRIES`); an interrupted study resumes from what was
+written.
 
 Without ``--address`` the study starts a local Ray instance bound to 127.0.0.1
 (:mod:`replicate.study.loopback`) with one worker per core (``--workers``) and no dashboard;
@@ -48,7 +50,7 @@ from typing import Any
 import pandas as pd
 
 from replicate.checkpoint import save_network
-from replicate.environ import ONE_THREAD
+from replicate.environ import SIMULATION_ENVIRON
 from replicate.paths import data_dir, figures_dir
 from replicate.profiles import PROFILES, get_profile
 from replicate.progress import progress_bar
@@ -349,12 +351,13 @@ def record_run(study: Study, condition: Condition, config: WalkConfig, key: str,
 
 def connect(address: str | None = None, workers: int | None = None) -> None:
     """Join the Ray cluster at ``address``, or start a local instance on 127.0.0.1 with
-    ``workers`` CPUs (default: every core) and no dashboard. Every task gets one BLAS/OpenMP
-    thread (:data:`~replicate.environ.ONE_THREAD`)."""
+    ``workers`` CPUs (default: every core) and no dashboard. Every task runs with one BLAS/OpenMP
+    thread and the AVX2 code paths (:data:`~replicate.environ.SIMULATION_ENVIRON`), as the
+    process pools' walks do, so that a run is the same walk on every node."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     import ray
 
-    runtime_env = {"env_vars": dict(ONE_THREAD)}
+    runtime_env = {"env_vars": dict(SIMULATION_ENVIRON)}
     if address is None:
         bind_to_loopback()
         for attempt in range(START_TRIES):
