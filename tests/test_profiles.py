@@ -26,8 +26,11 @@ def test_smoke_and_paper_differ_from_default_only_where_they_must():
 
 def test_the_study_is_the_default_platform_at_six_alpha_d_and_twenty_seeds():
     """Issue 26's 780 walks: the default's network and everything else, only the platform's
-    seeds and the alpha_d values differ, and the distance term, pinned to the one the adopted
-    network (committed with the study) was trained with before issue 27 moved default's."""
+    seeds and the alpha_d values differ; the committed network (adopted from `default`) was
+    trained with the profile's own training settings (its distance term among them)."""
+    import torch
+
+    from replicate.paths import project_root
     from replicate.study import study_conditions
 
     study = PROFILES["study"]
@@ -38,9 +41,11 @@ def test_the_study_is_the_default_platform_at_six_alpha_d_and_twenty_seeds():
         "platform_alpha_d_sweep",
         "platform_sweep_seeds",
         "platform_network",
-        "distance_loss",
     }
-    assert (study.distance_loss, DEFAULT.distance_loss) == (0.01, 0.05)
+    network = project_root() / "figures" / "study" / "network" / "best.pt"
+    if network.is_file():
+        trained = torch.load(network, map_location="cpu", weights_only=False)["train_config"]
+        assert trained["distance_loss"] == study.distance_loss == 0.05
     runs = study_conditions(study)
     assert len(runs) == 780 and len({r.stem for r in runs}) == 780
     alpha = {r.alpha_d or study.platform_alpha_d for r in runs if r.planner != "baseline"}

@@ -164,7 +164,6 @@ STUDY = replace(
     platform_alpha_d_sweep="5,10,20,70,140",
     platform_sweep_seeds=20,
     platform_network="default",
-    distance_loss=0.01,  # the adopted network's (default's before issue 27 moved it to 0.05)
 )
 #: The grip study (issue 41, ``make grip``, notebook 08): notebook 06's conditions at alpha_d 35
 #: on platform v3 at mu in {0.3, 0.4, 0.8} x 20 seeds (540 walks) plus a flat-ground baseline
