@@ -132,6 +132,44 @@ def test_a_study_without_trends_or_high_alpha_d_arms_says_so():
     assert ": ." not in text
 
 
+def test_the_reach_criterion_at_alpha_d_35_follows_the_counts():
+    """Issue 37's bound (the baseline's share of runs with any IK failure plus 10 points) is
+    rendered from notebook 07's outcomes: 3 of 20 against 0 of 20 is above it, 2 of 20 within."""
+
+    def arm(planner, alpha_d, k):
+        return {
+            "foot": "ball",
+            "planner": planner,
+            "alpha_d": alpha_d,
+            "runs": 20,
+            "ik_failed": k,
+            "ik_failed_rate": k / 20,
+        }
+
+    outcomes = [
+        arm("cnn", 35.0, 1),
+        arm("oracle", 35.0, 3),
+        arm("oracle", 70.0, 9),
+        arm("baseline", float("nan"), 0),
+    ]
+    study = {
+        "trend_per_doubling": [],
+        "walks": 9,
+        "walks_planned": 9,
+        "summary": [],
+        "outcomes": outcomes,
+    }
+    text = render_study({"07_alpha_d_study": {"study": study}})
+    counts = "ball feet the CNN 1 of 20 and the exact oracle 3 of 20 against the baseline's 0 of 20"
+    assert counts in text
+    assert "above the baseline's share plus 10 points: the exact oracle with ball feet." in text
+    outcomes[1] |= {"ik_failed": 2, "ik_failed_rate": 0.1}
+    text = render_study({"07_alpha_d_study": {"study": study}})
+    assert "every arm is within the baseline's share plus 10 points." in text
+    study["outcomes"] = [{k: v for k, v in o.items() if not k.startswith("ik_")} for o in outcomes]
+    assert "IK failure" not in render_study({"07_alpha_d_study": {"study": study}})
+
+
 def test_the_first_notebooks_conclusions_follow_their_numbers():
     """Issue 39: notebooks 01-04 end with findings written from their own numbers."""
     from replicate.claims import (

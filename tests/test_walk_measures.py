@@ -282,3 +282,23 @@ def test_a_target_the_base_lag_puts_out_of_reach_is_commanded_in_the_planned_fra
     beyond[3] += [0.0, 0.0, -0.3]
     q, ok, used = leg_joint_targets(local, beyond, swinging=2, path=path)
     assert ok.tolist() == [True, True, True, False] and np.isnan(q[3]).all()
+
+
+def test_runs_with_any_ik_failure_are_a_rate_with_its_exact_interval():
+    """Issue 37's reach criterion: per arm, the runs with any IK failure (a NaN count is none)."""
+    table = _study_table()
+    table["ik_failures"] = 0.0
+    table.loc[(table["planner"] == "cnn") & (table["alpha_d"] == 35.0), "ik_failures"] = [
+        3,
+        0,
+        1,
+        np.nan,
+    ]
+    rates = outcome_rates(table).set_index(["planner", "alpha_d"], drop=False)
+    cnn = rates.loc[("cnn", 35.0)]
+    assert cnn["ik_failed"] == 2
+    assert (cnn["ik_failed_rate"], cnn["ik_failed_low"], cnn["ik_failed_high"]) == pytest.approx(
+        binomial_interval(2, 4)
+    )
+    assert rates[rates["planner"] == "baseline"].iloc[0]["ik_failed"] == 0
+    assert "ik_failed" not in outcome_rates(_study_table())  # a table without the count

@@ -84,6 +84,7 @@ def render_study(results: Mapping[str, Any]) -> str:
             )
             + "."
         )
+    text += _reach(study.get("outcomes", []))
     text += (
         " A slope is one number over a curve that bends (notebook 07's figure), not a claim "
         "that the change is linear in log alpha_d."
@@ -92,3 +93,49 @@ def render_study(results: Mapping[str, Any]) -> str:
 
 
 _TREND = {"above": "up", "below": "down", "zero": "no trend"}
+
+#: Issue 37's bound on the share of runs with any IK failure at alpha_d 35: the baseline's plus
+#: this many [share].
+REACH_BOUND = 0.10
+
+
+def _reach(outcomes: Sequence[Mapping[str, Any]]) -> str:
+    """Issue 37's reach criterion at alpha_d 35 from notebook 07's outcomes: per foot, the runs
+    with any IK failure of each planner, and which arms are within the baseline's share plus
+    :data:`REACH_BOUND`; empty where the outcomes do not hold it."""
+    rows = [o for o in outcomes if "ik_failed" in o]
+    base = {o["foot"]: o for o in rows if o["planner"] == "baseline"}
+    arms = [o for o in rows if o["planner"] != "baseline" and o["alpha_d"] == 35.0]
+    arms = [o for o in arms if o["foot"] in base]
+    if not arms:
+        return ""
+
+    def count(o: Mapping[str, Any]) -> str:
+        return f"{o['ik_failed']} of {o['runs']}"
+
+    feet = [f for f in FEET if any(o["foot"] == f for o in arms)]
+    per_foot = [
+        f"{foot} feet "
+        + join(
+            f"{PLANNER_WORDS[o['planner']]} {count(o)}"
+            for o in sorted(arms, key=lambda o: o["planner"])
+            if o["foot"] == foot
+        )
+        + f" against the baseline's {count(base[foot])}"
+        for foot in feet
+    ]
+    over = [
+        f"{PLANNER_WORDS[o['planner']]} with {o['foot']} feet"
+        for o in arms
+        if o["ik_failed_rate"] > base[o["foot"]]["ik_failed_rate"] + REACH_BOUND + 1e-12
+    ]
+    verdict = (
+        "every arm is within the baseline's share plus 10 points"
+        if not over
+        else "above the baseline's share plus 10 points: " + join(over)
+    )
+    return (
+        " Runs with any IK failure at alpha_d 35 (a fall's own last ticks included): "
+        + "; ".join(per_foot)
+        + f"; {verdict}."
+    )

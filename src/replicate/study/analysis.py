@@ -166,10 +166,12 @@ def binomial_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, 
 
 def outcome_rates(table: pd.DataFrame) -> pd.DataFrame:
     """Per foot, planner and alpha_d (the baseline once per foot): the runs, and the share that
-    fell, got stuck or did not cross, each with its exact binomial 95 % interval
-    (:func:`binomial_interval`), the falls and stalls counted per cause (``stop_cause``, when
-    the table has it), and Fisher's exact test of the arm's non-crossing against the
-    baseline's (``p_vs_baseline``: two-sided p)."""
+    fell, got stuck or did not cross, and (``ik_failed``, when the table has ``ik_failures``)
+    the share with any IK failure (issue 37's reach criterion: any control tick at which a leg's
+    target had no IK solution, in the walk or in the fall that ended it), each with its exact
+    binomial 95 % interval (:func:`binomial_interval`), the falls and stalls counted per cause
+    (``stop_cause``, when the table has it), and Fisher's exact test of the arm's non-crossing
+    against the baseline's (``p_vs_baseline``: two-sided p)."""
     rows = []
     for foot, runs in table.groupby("foot"):
         baseline = runs[runs["planner"] == "baseline"]
@@ -189,6 +191,8 @@ def outcome_rates(table: pd.DataFrame) -> pd.DataFrame:
                 "stuck": group["stuck"].astype(bool),
                 "not_crossed": ~group["crossed"].astype(bool),
             }
+            if "ik_failures" in group:
+                outcomes["ik_failed"] = group["ik_failures"].fillna(0) > 0
             for name, flags in outcomes.items():
                 rate, low, high = binomial_interval(int(flags.sum()), n)
                 row |= {name: int(flags.sum()), f"{name}_rate": rate}
