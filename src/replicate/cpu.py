@@ -1,7 +1,8 @@
 """Which SIMD code paths NumPy, OpenBLAS and PyTorch take on this CPU, and the environment that
 makes a faster CPU take a slower one's (``make test-avx2``, docs/reliability.md).
 
-The machine kind comes with an Intel Xeon (AVX-512) or an AMD EPYC (AVX2). NumPy dispatches its
+The machine kind comes with an Intel Xeon (AVX-512) or an AMD EPYC (AVX2; AVX-512 on Zen 5
+hosts). NumPy dispatches its
 loops at run time (``__cpu_dispatch__``), OpenBLAS picks a kernel set per core type
 (``DYNAMIC_ARCH``), PyTorch's ATen picks a capability (``get_cpu_capability()``) and MKL and
 oneDNN pick their own. Each honours an environment variable read when the library loads:
