@@ -29,6 +29,7 @@ from replicate.planner import OraclePlanner
 from replicate.sim.steps import cell_measures
 from replicate.sim.world import Heightfield
 from replicate.study.grip import (
+    TILT_MEASURES,
     arm_measures,
     partial_spearman,
     planner_differences,
@@ -145,6 +146,7 @@ def _table(planner: str, roll: list[float], mu: float = 0.4) -> pd.DataFrame:
             "max_abs_pitch_deg_raw": roll,
             "step_slip_m": 0.01,
             "fell": [False] * n,
+            "stuck": [False] * n,
         }
     )
 
@@ -165,6 +167,21 @@ def test_planner_differences_are_welch_intervals_per_friction_and_foot():
     half = row.high - row.difference
     se = abs(row.difference) / abs(welch.statistic)
     assert half == pytest.approx(stats.t.ppf(0.975, welch.df) * se)
+
+
+def test_tilt_differences_take_the_runs_that_did_not_fall_and_falls_stay_a_share_of_all():
+    """A fall's max tilt is the fall's: the tilt differences use the runs that neither fell nor
+    got stuck, the slip and the share that fell use every run."""
+    base = _table("baseline", [4.0, 5.0, 6.0, 40.0, 30.0])
+    base["fell"] = [False, False, False, True, False]
+    base["stuck"] = [False, False, False, False, True]
+    cnn = _table("cnn", [3.0, 4.0, 3.5])
+    out = planner_differences(pd.concat([base, cnn])).set_index("measure")
+    for measure in TILT_MEASURES:
+        assert out.loc[measure, "difference"] == pytest.approx(3.5 - 5.0)
+        assert (out.loc[measure, "runs"], out.loc[measure, "baseline_runs"]) == (3, 3)
+    assert out.loc["fell_share", "difference"] == pytest.approx(-0.2)
+    assert (out.loc["step_slip_m", "runs"], out.loc["step_slip_m", "baseline_runs"]) == (3, 5)
 
 
 def test_slip_given_slope_bootstraps_whole_runs():

@@ -166,7 +166,8 @@ def render_readme_grip(results: dict[str, Any]) -> str:
         "Generated from [`results.json`](figures/grip/results.json) of the committed grip study "
         f"by `replicate.results.grip` (`make grip` refreshes it): {_walks(study)}. Each planner "
         "minus the baseline at the same mu, 95 % Welch interval over runs (planner runs vs "
-        "baseline runs); negative: less tilt or slip.",
+        "baseline runs: max |roll| over the runs that neither fell nor got stuck, slip over every "
+        "run); negative: less tilt or slip.",
         "",
         "| mu | feet | planner | max abs. roll [deg] | mean stance slip [mm] | fell (baseline) |",
         "| --- | --- | --- | --- | --- | --- |",

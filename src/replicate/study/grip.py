@@ -32,6 +32,7 @@ __all__ = [
     "DIFFERENCE_MEASURES",
     "SLOPE_GRID",
     "SLOPE_SPACING",
+    "TILT_MEASURES",
     "arm_measures",
     "arm_outcomes",
     "partial_spearman",
@@ -50,6 +51,11 @@ DIFFERENCE_MEASURES = (
     ("step_slip_m", "mean stance slip [m]"),
     ("fell_share", "fell (share of runs)"),
 )
+
+#: The measures :func:`planner_differences` takes over the runs that neither fell nor got stuck:
+#: a fall's max tilt is the fall's (tens of degrees; two runs fell after crossing), and falls are
+#: counted as a share.
+TILT_MEASURES = frozenset(m for m, _ in DIFFERENCE_MEASURES if m.startswith("max_abs_"))
 #: Points per side and spacing [m] of the touchdown-slope plane fit.
 SLOPE_GRID = 5
 SLOPE_SPACING = 0.01
@@ -102,23 +108,32 @@ def arm_measures(table: pd.DataFrame) -> pd.DataFrame:
 
 def planner_differences(table: pd.DataFrame) -> pd.DataFrame:
     """Per mu, foot, foot-aware planner and :data:`DIFFERENCE_MEASURES` measure, on the
-    platform: the planner's mean over its runs minus the baseline's at the same mu, with its 95 %
-    Welch interval (negative: the planner tilts, slips or falls less)."""
-    runs = _platform_rows(table).assign(fell_share=lambda t: t["fell"].astype(float))
+    platform: the planner's mean minus the baseline's at the same mu, with its 95 % Welch
+    interval (negative: the planner tilts, slips or falls less); the tilt measures
+    (:data:`TILT_MEASURES`) over the runs that neither fell nor got stuck, the slip and the share
+    that fell over every run. ``runs`` and ``baseline_runs``: the runs each
+    difference used."""
+    runs = _platform_rows(table).assign(
+        fell_share=lambda t: t["fell"].astype(float),
+        walked=lambda t: ~(t["fell"].astype(bool) | t["stuck"].astype(bool)),
+    )
     rows = []
     for (mu, foot), group in runs.groupby(["friction", "foot"]):
         baseline = group[group["planner"] == "baseline"]
         for planner, arm in group[group["planner"] != "baseline"].groupby("planner"):
             for measure, _ in DIFFERENCE_MEASURES:
-                diff, low, high = difference_interval(arm[measure], baseline[measure])
+                a, b = arm, baseline
+                if measure in TILT_MEASURES:
+                    a, b = arm[arm["walked"]], baseline[baseline["walked"]]
+                diff, low, high = difference_interval(a[measure], b[measure])
                 rows.append(
                     {
                         "friction": float(mu),
                         "foot": foot,
                         "planner": planner,
                         "measure": measure,
-                        "runs": len(arm),
-                        "baseline_runs": len(baseline),
+                        "runs": len(a),
+                        "baseline_runs": len(b),
                         "difference": diff,
                         "low": low,
                         "high": high,
