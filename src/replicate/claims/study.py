@@ -129,11 +129,8 @@ def _reach(outcomes: Sequence[Mapping[str, Any]]) -> str:
         for o in arms
         if o["ik_failed_rate"] > base[o["foot"]]["ik_failed_rate"] + REACH_BOUND + 1e-12
     ]
-    verdict = (
-        "every arm is within the baseline's share plus 10 points"
-        if not over
-        else "above the baseline's share plus 10 points: " + join(over)
-    )
+    bound = f"the baseline's share plus {REACH_BOUND * 100:g} points"
+    verdict = f"every arm is within {bound}" if not over else f"above {bound}: " + join(over)
     return (
         " Runs with any IK failure at alpha_d 35 (a fall's own last ticks included): "
         + "; ".join(per_foot)

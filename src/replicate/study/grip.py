@@ -53,8 +53,7 @@ DIFFERENCE_MEASURES = (
 )
 
 #: The measures :func:`planner_differences` takes over the runs that neither fell nor got stuck:
-#: a fall's max tilt is the fall's (tens of degrees; two runs fell after crossing), and falls are
-#: counted as a share.
+#: a fall's max tilt is the fall's (tens of degrees), and falls are counted as a share.
 TILT_MEASURES = frozenset(m for m, _ in DIFFERENCE_MEASURES if m.startswith("max_abs_"))
 #: Points per side and spacing [m] of the touchdown-slope plane fit.
 SLOPE_GRID = 5
@@ -111,8 +110,7 @@ def planner_differences(table: pd.DataFrame) -> pd.DataFrame:
     platform: the planner's mean minus the baseline's at the same mu, with its 95 % Welch
     interval (negative: the planner tilts, slips or falls less); the tilt measures
     (:data:`TILT_MEASURES`) over the runs that neither fell nor got stuck, the slip and the share
-    that fell over every run. ``runs`` and ``baseline_runs``: the runs each
-    difference used."""
+    that fell over every run. ``runs`` and ``baseline_runs``: the runs each difference used."""
     runs = _platform_rows(table).assign(
         fell_share=lambda t: t["fell"].astype(float),
         walked=lambda t: ~(t["fell"].astype(bool) | t["stuck"].astype(bool)),
